@@ -1,0 +1,118 @@
+"""What the sensors see: vehicle motion plus gimbal law at one instant.
+
+Given the true latitude and height at ``t`` (engines integrate position themselves),
+:func:`kinematics` returns the navigation-frame quantities the error model needs and the true
+angular rate and specific force in the rotating sensor frame::
+
+    omega_is^s = C_b^s omega_ib^b + omega_bs^s        f^s = C_b^s f^b
+
+Time derivatives of velocity and attitude come from forward-mode differentiation of the
+motion's smooth functions. In ``d(omega_ib^b)/dt`` and ``d(f^b)/dt`` the slow change of Earth
+and transport rates is dropped (terms of order ``Omega * v / R``, below 1e-10 rad/s^2).
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from rotopt import earth
+from rotopt.rotations import vee
+
+
+class Kinematics(eqx.Module):
+    """True kinematic quantities at one time (units in names: rad, m, s).
+
+    Attributes:
+        lat_rad, h_m: true latitude and height.
+        v_n_mps: velocity, ENU.  f_n_mps2: specific force, ENU.
+        C_bn, C_sb, C_sn: body-to-ENU, sensor-to-body and sensor-to-ENU DCMs.
+        w_ie_n_rps, w_en_n_rps: Earth rate and transport rate, ENU.
+        omega_s_rps, omegadot_s_rps2: true ``omega_is^s`` and its derivative.
+        f_s_mps2, fdot_s_mps3: true ``f^s`` and its derivative.
+        g_up_gradient_ps2: ``-dg/dh``, the vertical gravity gradient, 1/s^2.
+    """
+
+    lat_rad: jax.Array
+    h_m: jax.Array
+    v_n_mps: jax.Array
+    f_n_mps2: jax.Array
+    C_bn: jax.Array
+    C_sb: jax.Array
+    C_sn: jax.Array
+    w_ie_n_rps: jax.Array
+    w_en_n_rps: jax.Array
+    omega_s_rps: jax.Array
+    omegadot_s_rps2: jax.Array
+    f_s_mps2: jax.Array
+    fdot_s_mps3: jax.Array
+    g_up_gradient_ps2: jax.Array
+
+
+def _d_dt(fn, t):
+    return jax.jvp(fn, (t,), (jnp.ones_like(t),))
+
+
+def kinematics(motion, law, t, lat_rad, h_m) -> Kinematics:
+    """True kinematics at time ``t`` (s) for the given true latitude (rad) and height (m)."""
+    t = jnp.asarray(t, dtype=float)
+
+    def acceleration(tt):
+        return _d_dt(motion.velocity_enu_mps, tt)[1]
+
+    v_n = motion.velocity_enu_mps(t)
+    a_n, jerk_n = _d_dt(acceleration, t)
+
+    def body_rate(tt):
+        c, c_dot = _d_dt(motion.attitude_cbn, tt)
+        return vee(c.T @ c_dot)
+
+    C_bn = motion.attitude_cbn(t)
+    w_nb_b, wdot_nb_b = _d_dt(body_rate, t)
+
+    w_ie = earth.earth_rate_n_rps(lat_rad)
+    w_en = earth.transport_rate_n_rps(lat_rad, h_m, v_n)
+    g_n = earth.gravity_n_mps2(lat_rad, h_m)
+    f_n = a_n + jnp.cross(2.0 * w_ie + w_en, v_n) - g_n
+    g_grad = -jax.grad(earth.gravity_mps2, argnums=1)(lat_rad, h_m)
+
+    w_in_b = C_bn.T @ (w_ie + w_en)
+    w_ib_b = w_nb_b + w_in_b
+    wdot_ib_b = wdot_nb_b - jnp.cross(w_nb_b, w_in_b)
+    f_b = C_bn.T @ f_n
+    fdot_b = C_bn.T @ jerk_n - jnp.cross(w_nb_b, f_b)
+
+    g = law(t)
+    C_bs = g.C_sb.T
+    w_bs = g.omega_bs_s_rps
+    omega_s = C_bs @ w_ib_b + w_bs
+    omegadot_s = C_bs @ wdot_ib_b - jnp.cross(w_bs, C_bs @ w_ib_b) + g.omegadot_bs_s_rps2
+    f_s = C_bs @ f_b
+    fdot_s = C_bs @ fdot_b - jnp.cross(w_bs, f_s)
+    return Kinematics(
+        lat_rad=lat_rad,
+        h_m=h_m,
+        v_n_mps=v_n,
+        f_n_mps2=f_n,
+        C_bn=C_bn,
+        C_sb=g.C_sb,
+        C_sn=C_bn @ g.C_sb,
+        w_ie_n_rps=w_ie,
+        w_en_n_rps=w_en,
+        omega_s_rps=omega_s,
+        omegadot_s_rps2=omegadot_s,
+        f_s_mps2=f_s,
+        fdot_s_mps3=fdot_s,
+        g_up_gradient_ps2=g_grad,
+    )
+
+
+def position_rate(lat_rad, h_m, v_n_mps):
+    """``d(lat, lon, h)/dt`` for ENU velocity ``v_n_mps``: rad/s, rad/s, m/s."""
+    r_m, r_n = earth.radii_m(lat_rad)
+    return jnp.stack(
+        [
+            v_n_mps[1] / (r_m + h_m),
+            v_n_mps[0] / ((r_n + h_m) * jnp.cos(lat_rad)),
+            v_n_mps[2],
+        ]
+    )

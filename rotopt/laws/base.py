@@ -1,0 +1,104 @@
+"""The rotation-law contract and the gimbal kinematic chain.
+
+A rotation law gives the gimbal angles ``theta(t)`` (rad) of a chain of 1-3 gimbal axes,
+outermost first. The outermost axis is fixed in the body (housing) frame ``b``; each
+following axis is carried by the gimbal before it; the IMU (sensor frame ``s``) sits on the
+innermost gimbal. With zero angles ``s`` and ``b`` coincide, so
+
+    C_s^b(t) = R_{a_1}(theta_1) R_{a_2}(theta_2) ... R_{a_k}(theta_k).
+
+Everything the navigation error model needs follows from ``theta(t)``: the gimbal rate
+``omega_bs^s`` and its derivative come from forward-mode differentiation in time, so a law
+only has to be a smooth function of ``t`` and of its parameters.
+"""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from rotopt.rotations import axis_index, rot_axis
+
+AXES = ("x", "y", "z")
+
+
+class GimbalState(eqx.Module):
+    """Gimbal state at one time (stack with ``jax.vmap(law)(ts)`` for a trajectory).
+
+    Attributes:
+        angles_rad: gimbal angles, outermost first, shape ``(n_axes,)``.
+        C_sb: sensor-to-body DCM ``C_s^b``, shape ``(3, 3)``.
+        omega_bs_s_rps: angular rate of ``s`` relative to ``b``, in ``s`` axes, rad/s.
+        omegadot_bs_s_rps2: its time derivative (in ``s``), rad/s^2.
+    """
+
+    angles_rad: jax.Array
+    C_sb: jax.Array
+    omega_bs_s_rps: jax.Array
+    omegadot_bs_s_rps2: jax.Array
+
+
+def chain_dcm(axes: tuple[str, ...], angles_rad):
+    """``C_s^b`` of a gimbal chain ``axes`` (outermost first) at ``angles_rad``."""
+    c = jnp.eye(3)
+    for k, axis in enumerate(axes):
+        c = c @ rot_axis(axis, angles_rad[k])
+    return c
+
+
+def chain_rate_s(axes: tuple[str, ...], angles_rad, rates_rps):
+    """Gimbal rate ``omega_bs^s`` of a chain from its angles and angle rates, rad/s."""
+    omega = jnp.zeros(3)
+    # Walk from the innermost gimbal outwards, carrying the DCM from that gimbal to s.
+    c_to_s = jnp.eye(3)
+    for k in reversed(range(len(axes))):
+        e = jnp.zeros(3).at[axis_index(axes[k])].set(1.0)
+        omega = omega + c_to_s @ e * rates_rps[k]
+        c_to_s = c_to_s @ rot_axis(axes[k], angles_rad[k]).T
+    return omega
+
+
+class AbstractRotationLaw(eqx.Module):
+    """A gimbal law: subclasses define :attr:`axes` and :meth:`angles_rad`.
+
+    Calling a law at a scalar time ``t`` (s) returns a :class:`GimbalState`.
+    """
+
+    axes: eqx.AbstractVar[tuple[str, ...]]
+
+    @abc.abstractmethod
+    def angles_rad(self, t):
+        """Gimbal angles at time ``t`` (s), outermost first, shape ``(len(axes),)``, rad."""
+
+    @property
+    def period_s(self):
+        """Length of one full rotation cycle, s (``inf`` for laws without one)."""
+        return jnp.inf
+
+    def _rate(self, t):
+        theta, theta_dot = jax.jvp(self.angles_rad, (t,), (jnp.ones_like(t),))
+        return chain_rate_s(self.axes, theta, theta_dot)
+
+    def __call__(self, t) -> GimbalState:
+        t = jnp.asarray(t, dtype=float)
+        theta = self.angles_rad(t)
+        if not self.axes:
+            zero = jnp.zeros(3)
+            return GimbalState(theta, jnp.eye(3), zero, zero)
+        omega, omega_dot = jax.jvp(self._rate, (t,), (jnp.ones_like(t),))
+        return GimbalState(theta, chain_dcm(self.axes, theta), omega, omega_dot)
+
+
+def check_axes(axes: tuple[str, ...]) -> tuple[str, ...]:
+    """Validate a gimbal chain: 0-3 axes named x/y/z, consecutive axes distinct."""
+    axes = tuple(axes)
+    if len(axes) > 3:
+        raise ValueError(f"axes: a gimbal chain has at most 3 axes, got {axes!r}")
+    for a in axes:
+        if a not in AXES:
+            raise ValueError(f"axes: each axis must be 'x', 'y' or 'z', got {axes!r}")
+    for a, b in zip(axes, axes[1:]):
+        if a == b:
+            raise ValueError(f"axes: consecutive gimbal axes must differ, got {axes!r}")
+    return axes

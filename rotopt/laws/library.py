@@ -1,0 +1,179 @@
+"""The classic rotation laws, by name.
+
+>>> from rotopt import laws
+>>> laws.names()  # doctest: +ELLIPSIS
+('none', '1axis-continuous', ...)
+>>> law = laws.get("1axis-4pos", dwell_s=120.0)
+
+Gimbal chains: single-axis laws turn the azimuth gimbal (body z, the deck normal);
+dual-axis laws use an outer gimbal about body x (fixed in the housing) carrying an inner
+azimuth gimbal about sensor z: ``C_s^b = R_x(theta_outer) R_z(theta_inner)``. Flip angles
+are gimbal angles.
+
+Overridable parameters (datasheet units):
+    dwell_s: dwell before each flip, s (flip laws).
+    flip_rate_dps: peak gimbal rate of a flip, deg/s (flip laws).
+    flip_interval_s: time from one flip start to the next, s (``2axis-5min`` only; the dwell
+        is what the flip leaves of it).
+    ramp_s: time to accelerate to the peak rate, s (all rotating laws).
+    rate_dps: cruise rate, deg/s, one per gimbal (continuous laws).
+    turn_deg: angle turned between reversals, deg (continuous laws with reversal).
+"""
+
+import math
+
+import jax.numpy as jnp
+
+from rotopt.laws.base import AbstractRotationLaw
+from rotopt.laws.continuous import ContinuousRotation
+from rotopt.laws.fixed import NoRotation
+from rotopt.laws.flips import FlipSequence
+
+_DEG = math.pi / 180.0
+
+# Dual-axis 16-position sequence of Zha, Chang & He (2020), "Comprehensive error compensation
+# for dual-axis rotational inertial navigation system", IEEE Sensors J. 20(7), 3788-3802
+# (the review's ref. [46]; the same table is in the PSINS toolbox, demo test_RSINS_2_axis.m).
+# Steps as (gimbal, angle deg) with gimbal 0 = outer (x), 1 = inner (z).
+_SEQ16 = (
+    (1, 180), (0, -180), (1, 180), (0, -180), (0, -180), (1, 180), (0, -180), (1, 180),
+    (1, -180), (0, 180), (1, -180), (0, 180), (0, 180), (1, -180), (0, 180), (1, -180),
+)  # fmt: skip
+# The improved order (PSINS demo test_RSINS_2_axis.m, "improved-16 scheme"): the second half
+# of the published sequence undoes the first flip by flip in reverse order; the improved order
+# swaps each pair of consecutive flips of that second half.
+_SEQ16_IMPROVED = _SEQ16[:8] + tuple(_SEQ16[8 + i] for i in (1, 0, 3, 2, 5, 4, 7, 6))
+# One flip every 5 minutes: +-90 deg about the outer axis visiting all four quadrants, +-180
+# deg about the azimuth axis. Each gimbal's flips alternate in sign as seen by the gyro on
+# its axis (outer flips happen at inner angles 0 and 180 deg), so scale-factor errors cancel.
+_SEQ_5MIN = ((0, 90), (1, 180), (0, 90), (1, 180), (0, 90), (1, -180), (0, 90), (1, -180))
+# Single-axis four positions 0 -> 180 -> 270 -> 90 -> 0 deg.
+_SEQ_4POS = ((0, 180), (0, 90), (0, -180), (0, -90))
+
+_FLIP_DEFAULTS = {"dwell_s": 300.0, "flip_rate_dps": 10.0, "ramp_s": 2.0}
+
+
+def _flips(axes, seq, *, dwell_s, flip_rate_dps, ramp_s):
+    return FlipSequence(
+        axes=axes,
+        step_axes=tuple(k for k, _ in seq),
+        step_angles_rad=jnp.array([a * _DEG for _, a in seq]),
+        dwell_s=jnp.asarray(dwell_s, dtype=float),
+        flip_rate_rps=jnp.asarray(flip_rate_dps * _DEG),
+        ramp_s=jnp.asarray(ramp_s, dtype=float),
+    )
+
+
+def _five_minute(*, flip_interval_s, flip_rate_dps, ramp_s):
+    angles = jnp.array([abs(a) for _, a in _SEQ_5MIN], dtype=float)
+    duration_s = angles / flip_rate_dps + ramp_s
+    if float(jnp.max(duration_s)) >= flip_interval_s:
+        raise ValueError(
+            f"flip_interval_s: must exceed the longest flip ({float(jnp.max(duration_s)):.1f} s "
+            f"at flip_rate_dps={flip_rate_dps}), got {flip_interval_s}"
+        )
+    return _flips(
+        ("x", "z"), _SEQ_5MIN, dwell_s=flip_interval_s - duration_s,
+        flip_rate_dps=flip_rate_dps, ramp_s=ramp_s,
+    )  # fmt: skip
+
+
+def _continuous(axes, *, rate_dps, ramp_s, turn_deg, reversal):
+    rate = jnp.broadcast_to(jnp.asarray(rate_dps, dtype=float), (len(axes),))
+    return ContinuousRotation(
+        axes=axes,
+        rate_rps=rate * _DEG,
+        ramp_s=jnp.asarray(ramp_s, dtype=float),
+        turn_rad=jnp.asarray(turn_deg * _DEG),
+        reversal=reversal,
+    )
+
+
+_CONT = {"ramp_s": 2.0, "turn_deg": 360.0}
+# name -> (builder, defaults, one-line description)
+_LIBRARY = {
+    "none": (lambda: NoRotation(), {}, "no rotation (plain strapdown)"),
+    "1axis-continuous": (
+        lambda **p: _continuous(("z",), reversal=False, **p),
+        {"rate_dps": 6.0, "ramp_s": 2.0, "turn_deg": 360.0},
+        "azimuth gimbal turning one way at 6 deg/s",
+    ),
+    "1axis-reversal": (
+        lambda **p: _continuous(("z",), reversal=True, **p),
+        {"rate_dps": 6.0, **_CONT},
+        "azimuth gimbal at 6 deg/s, reversing after every full turn",
+    ),
+    "1axis-4pos": (
+        lambda **p: _flips(("z",), _SEQ_4POS, **p),
+        dict(_FLIP_DEFAULTS),
+        "azimuth flips 0->180->270->90->0 deg, 300 s dwells",
+    ),
+    "2axis-8pos": (
+        lambda **p: _flips(("x", "z"), _SEQ16[:8], **p),
+        dict(_FLIP_DEFAULTS),
+        "dual-axis 8 positions (first half of the 16-position sequence), 300 s dwells",
+    ),
+    "2axis-16pos": (
+        lambda **p: _flips(("x", "z"), _SEQ16, **p),
+        dict(_FLIP_DEFAULTS),
+        "dual-axis 16 positions of Zha, Chang & He (2020), 300 s dwells",
+    ),
+    "2axis-16pos-improved": (
+        lambda **p: _flips(("x", "z"), _SEQ16_IMPROVED, **p),
+        dict(_FLIP_DEFAULTS),
+        "16 positions, improved order (second-half flip pairs swapped)",
+    ),
+    "2axis-5min": (
+        _five_minute,
+        {"flip_interval_s": 300.0, "flip_rate_dps": 10.0, "ramp_s": 2.0},
+        "a flip every 5 min: +-180 deg azimuth, +-90 deg outer through all quadrants",
+    ),
+    "2axis-continuous": (
+        lambda **p: _continuous(("x", "z"), reversal=True, **p),
+        {"rate_dps": (4.5, 6.0), **_CONT},
+        "both gimbals continuous with reversal, 4.5 and 6 deg/s",
+    ),
+}
+
+_POSITIVE = ("dwell_s", "flip_rate_dps", "ramp_s", "flip_interval_s", "turn_deg")
+
+
+def names() -> tuple[str, ...]:
+    """Names of the library laws."""
+    return tuple(_LIBRARY)
+
+
+def describe(name: str) -> str:
+    """One-line description of a library law."""
+    return _lookup(name)[2]
+
+
+def defaults(name: str) -> dict:
+    """Default parameters of a library law (datasheet units)."""
+    return dict(_lookup(name)[1])
+
+
+def _lookup(name):
+    if name not in _LIBRARY:
+        raise ValueError(f"law: unknown name {name!r}; expected one of {', '.join(_LIBRARY)}")
+    return _LIBRARY[name]
+
+
+def get(name: str, **params) -> AbstractRotationLaw:
+    """Build library law ``name``, overriding any of its default parameters."""
+    builder, default, _ = _lookup(name)
+    unknown = sorted(set(params) - set(default))
+    if unknown:
+        allowed = ", ".join(default) or "none"
+        raise ValueError(f"{unknown[0]}: not a parameter of law {name!r} (parameters: {allowed})")
+    p = {**default, **params}
+    for key in _POSITIVE:
+        if key in p and not (math.isfinite(float(p[key])) and float(p[key]) > 0.0):
+            if key == "dwell_s" and float(p[key]) == 0.0:
+                continue
+            raise ValueError(f"{key}: must be a finite positive number, got {p[key]!r}")
+    if "rate_dps" in p:
+        rates = [float(r) for r in jnp.atleast_1d(jnp.asarray(p["rate_dps"], dtype=float))]
+        if not all(math.isfinite(r) and r != 0.0 for r in rates):
+            raise ValueError(f"rate_dps: must be finite and non-zero, deg/s, got {p['rate_dps']!r}")
+    return builder(**p)

@@ -1,0 +1,151 @@
+"""Vehicle motion: where the housing is, how fast it moves and how it is oriented.
+
+A motion gives its initial position and, as smooth functions of time, the velocity in ENU and
+the body attitude ``C_b^n`` (body axes right-forward-up, heading clockwise from North; see
+:func:`rotopt.rotations.euler_to_dcm`). Position is the time integral of velocity; engines
+integrate it alongside their own states, so a motion never has to solve for it.
+"""
+
+import abc
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from rotopt.laws.profile import move_angle_rad
+from rotopt.rotations import euler_to_dcm
+
+_DEG = math.pi / 180.0
+_KNOT_MPS = 1852.0 / 3600.0
+
+
+class AbstractMotion(eqx.Module):
+    """Contract: initial position, velocity ``(3,)`` ENU m/s and ``C_b^n`` ``(3, 3)`` at ``t``."""
+
+    lat_rad: eqx.AbstractVar[jnp.ndarray]
+    lon_rad: eqx.AbstractVar[jnp.ndarray]
+    h_m: eqx.AbstractVar[jnp.ndarray]
+
+    @abc.abstractmethod
+    def velocity_enu_mps(self, t):
+        """Velocity over ground in ENU at time ``t`` (s), m/s."""
+
+    @abc.abstractmethod
+    def attitude_cbn(self, t):
+        """Body-to-ENU DCM at time ``t`` (s)."""
+
+    @property
+    def initial_position(self):
+        """``(lat_rad, lon_rad, h_m)`` at ``t = 0``."""
+        return jnp.stack([self.lat_rad, self.lon_rad, self.h_m])
+
+
+def _check_position(lat_deg, lon_deg):
+    if not (math.isfinite(lat_deg) and -89.0 <= lat_deg <= 89.0):
+        raise ValueError(f"lat_deg: latitude must be within [-89, 89] deg, got {lat_deg!r}")
+    if not math.isfinite(lon_deg):
+        raise ValueError(f"lon_deg: longitude must be finite, deg, got {lon_deg!r}")
+
+
+class Stationary(AbstractMotion):
+    """A fixed base (a moored ship, a test stand) at a site with a constant attitude."""
+
+    lat_rad: jnp.ndarray
+    lon_rad: jnp.ndarray
+    h_m: jnp.ndarray
+    heading_rad: jnp.ndarray
+    pitch_rad: jnp.ndarray
+    roll_rad: jnp.ndarray
+
+    def __init__(self, lat_deg=58.0, lon_deg=0.0, h_m=0.0, heading_deg=0.0, pitch_deg=0.0,
+                 roll_deg=0.0):  # fmt: skip
+        """Site in degrees and metres; attitude in degrees (heading clockwise from North)."""
+        _check_position(float(lat_deg), float(lon_deg))
+        self.lat_rad = jnp.asarray(lat_deg * _DEG, dtype=float)
+        self.lon_rad = jnp.asarray(lon_deg * _DEG, dtype=float)
+        self.h_m = jnp.asarray(h_m, dtype=float)
+        self.heading_rad = jnp.asarray(heading_deg * _DEG, dtype=float)
+        self.pitch_rad = jnp.asarray(pitch_deg * _DEG, dtype=float)
+        self.roll_rad = jnp.asarray(roll_deg * _DEG, dtype=float)
+
+    def velocity_enu_mps(self, t):
+        return jnp.zeros(3) * t
+
+    def attitude_cbn(self, t):
+        return euler_to_dcm(self.heading_rad, self.pitch_rad, self.roll_rad) + 0.0 * t
+
+
+class Ship(AbstractMotion):
+    """A ship at constant speed with sea-state oscillations and optional course changes.
+
+    Heading follows the course plus a sinusoidal yaw; pitch and roll are sinusoids. Course
+    changes are smooth turns (raised-cosine turn rate) starting at given times. The ship's
+    velocity points along its course (no drift angle, no heave).
+    """
+
+    lat_rad: jnp.ndarray
+    lon_rad: jnp.ndarray
+    h_m: jnp.ndarray
+    speed_mps: jnp.ndarray
+    course_rad: jnp.ndarray
+    amplitude_rad: jnp.ndarray  # (3,) yaw, pitch, roll amplitudes
+    period_s: jnp.ndarray  # (3,) yaw, pitch, roll periods
+    phase_rad: jnp.ndarray  # (3,)
+    turn_start_s: jnp.ndarray  # (n_turns,)
+    turn_angle_rad: jnp.ndarray  # (n_turns,)
+    turn_rate_rps: jnp.ndarray
+
+    def __init__(
+        self,
+        lat_deg=58.0,
+        lon_deg=0.0,
+        speed_kn=10.0,
+        course_deg=0.0,
+        yaw_amp_deg=1.0,
+        pitch_amp_deg=2.0,
+        roll_amp_deg=5.0,
+        yaw_period_s=12.0,
+        pitch_period_s=7.0,
+        roll_period_s=10.0,
+        turns=(),
+        turn_rate_dps=1.0,
+    ):
+        """Speed in knots, angles in degrees, periods in seconds.
+
+        ``turns`` is a sequence of ``(start_s, course_change_deg)``: at ``start_s`` the ship
+        turns by ``course_change_deg`` (positive to starboard) at up to ``turn_rate_dps``.
+        """
+        _check_position(float(lat_deg), float(lon_deg))
+        if not (math.isfinite(speed_kn) and speed_kn >= 0.0):
+            raise ValueError(f"speed_kn: must be a finite non-negative speed, knots, got {speed_kn!r}")
+        periods = (yaw_period_s, pitch_period_s, roll_period_s)
+        if not all(math.isfinite(p) and p > 0 for p in periods):
+            raise ValueError(f"yaw/pitch/roll_period_s: must be positive, s, got {periods!r}")
+        if not (math.isfinite(turn_rate_dps) and turn_rate_dps > 0):
+            raise ValueError(f"turn_rate_dps: must be positive, deg/s, got {turn_rate_dps!r}")
+        self.lat_rad = jnp.asarray(lat_deg * _DEG, dtype=float)
+        self.lon_rad = jnp.asarray(lon_deg * _DEG, dtype=float)
+        self.h_m = jnp.asarray(0.0)
+        self.speed_mps = jnp.asarray(speed_kn * _KNOT_MPS, dtype=float)
+        self.course_rad = jnp.asarray(course_deg * _DEG, dtype=float)
+        self.amplitude_rad = jnp.array([yaw_amp_deg, pitch_amp_deg, roll_amp_deg]) * _DEG
+        self.period_s = jnp.array(periods, dtype=float)
+        self.phase_rad = jnp.array([0.0, 0.7, 1.9])
+        turns = tuple(turns)
+        self.turn_start_s = jnp.array([float(s) for s, _ in turns], dtype=float).reshape(-1)
+        self.turn_angle_rad = jnp.array([float(a) * _DEG for _, a in turns], dtype=float).reshape(-1)
+        self.turn_rate_rps = jnp.asarray(turn_rate_dps * _DEG)
+
+    def course_at(self, t):
+        """Course over ground, rad clockwise from North."""
+        ramp_s = 10.0
+        turned = move_angle_rad(t - self.turn_start_s, self.turn_angle_rad, self.turn_rate_rps, ramp_s)
+        return self.course_rad + jnp.sum(turned)
+
+    def velocity_enu_mps(self, t):
+        c = self.course_at(t)
+        return self.speed_mps * jnp.stack([jnp.sin(c), jnp.cos(c), 0.0 * c])
+
+    def attitude_cbn(self, t):
+        wave = self.amplitude_rad * jnp.sin(2.0 * jnp.pi * t / self.period_s + self.phase_rad)
+        return euler_to_dcm(self.course_at(t) + wave[0], wave[1], wave[2])

@@ -1,0 +1,148 @@
+"""Rotation utilities: skew matrices, elementary rotations, exp/log maps, quaternions, Euler angles.
+
+Conventions: a DCM ``C_a^b`` maps vectors from frame ``a`` to frame ``b``. Quaternions are
+scalar-first ``(w, x, y, z)`` and represent the same rotation as the DCM built by
+:func:`quat_to_dcm`. Rotation vectors are in radians.
+"""
+
+import jax.numpy as jnp
+
+_BASIS = {"x": 0, "y": 1, "z": 2}
+
+
+def skew(v):
+    """Cross-product matrix: ``skew(a) @ b == cross(a, b)``."""
+    return jnp.array(
+        [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]], dtype=jnp.result_type(v, float)
+    )
+
+
+def vee(m):
+    """Inverse of :func:`skew` (takes the antisymmetric part)."""
+    return 0.5 * jnp.stack([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+
+
+def axis_index(axis: str) -> int:
+    """Index 0/1/2 of a basis axis named ``'x'``, ``'y'`` or ``'z'``."""
+    if axis not in _BASIS:
+        raise ValueError(f"axis must be one of 'x', 'y', 'z', got {axis!r}")
+    return _BASIS[axis]
+
+
+def rot_axis(axis: str, angle_rad):
+    """DCM of a right-handed rotation by ``angle_rad`` about basis axis ``axis``.
+
+    It maps vectors of the rotated frame into the original frame (the frame rotated by
+    +angle about the axis, seen from the original frame).
+    """
+    i = axis_index(axis)
+    c, s = jnp.cos(angle_rad), jnp.sin(angle_rad)
+    j, k = (i + 1) % 3, (i + 2) % 3
+    m = jnp.zeros((3, 3), dtype=jnp.result_type(angle_rad, float))
+    m = m.at[i, i].set(1.0)
+    m = m.at[j, j].set(c).at[k, k].set(c)
+    m = m.at[k, j].set(s).at[j, k].set(-s)
+    return m
+
+
+def exp_so3(rotvec_rad):
+    """DCM of the rotation vector (Rodrigues), smooth and differentiable at zero."""
+    theta2 = jnp.dot(rotvec_rad, rotvec_rad)
+    small = theta2 < 1e-12
+    safe2 = jnp.where(small, 1.0, theta2)
+    theta = jnp.sqrt(safe2)
+    a = jnp.where(small, 1.0 - theta2 / 6.0, jnp.sin(theta) / theta)
+    b = jnp.where(small, 0.5 - theta2 / 24.0, (1.0 - jnp.cos(theta)) / safe2)
+    k = skew(rotvec_rad)
+    return jnp.eye(3) + a * k + b * (k @ k)
+
+
+def log_so3(dcm):
+    """Rotation vector of a DCM, rad (angles below pi)."""
+    cos_t = jnp.clip((jnp.trace(dcm) - 1.0) / 2.0, -1.0, 1.0)
+    theta = jnp.arccos(cos_t)
+    small = theta < 1e-6
+    sin_t = jnp.where(small, 1.0, jnp.sin(theta))
+    scale = jnp.where(small, 1.0 + theta**2 / 6.0, theta / sin_t)
+    return scale * vee(dcm)
+
+
+def quat_mul(p, q):
+    """Hamilton product ``p * q`` of scalar-first quaternions."""
+    pw, pv = p[0], p[1:]
+    qw, qv = q[0], q[1:]
+    return jnp.concatenate(
+        [jnp.array([pw * qw - jnp.dot(pv, qv)]), pw * qv + qw * pv + jnp.cross(pv, qv)]
+    )
+
+
+def quat_conj(q):
+    """Conjugate (inverse for unit quaternions)."""
+    return q * jnp.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_from_rotvec(rotvec_rad):
+    """Unit quaternion of a rotation vector, differentiable at zero."""
+    theta2 = jnp.dot(rotvec_rad, rotvec_rad)
+    small = theta2 < 1e-12
+    theta = jnp.sqrt(jnp.where(small, 1.0, theta2))
+    half_sinc = jnp.where(small, 0.5 - theta2 / 48.0, jnp.sin(theta / 2.0) / theta)
+    w = jnp.where(small, 1.0 - theta2 / 8.0, jnp.cos(theta / 2.0))
+    return jnp.concatenate([jnp.array([w]), half_sinc * rotvec_rad])
+
+
+def quat_to_dcm(q):
+    """DCM of a unit quaternion."""
+    w, x, y, z = q
+    return jnp.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def dcm_to_quat(dcm):
+    """Unit quaternion (``w >= 0``) of a DCM, by the numerically safest of the four branches."""
+    tr = jnp.trace(dcm)
+    d = jnp.diag(dcm)
+    cands = jnp.stack([tr, d[0], d[1], d[2]])
+    k = jnp.argmax(cands)
+    m = dcm
+
+    def branch(i):
+        if i == 0:
+            s = 2.0 * jnp.sqrt(1.0 + tr)
+            q = [s / 4, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+        elif i == 1:
+            s = 2.0 * jnp.sqrt(jnp.maximum(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 1e-300))
+            q = [(m[2, 1] - m[1, 2]) / s, s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+        elif i == 2:
+            s = 2.0 * jnp.sqrt(jnp.maximum(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 1e-300))
+            q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s]
+        else:
+            s = 2.0 * jnp.sqrt(jnp.maximum(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 1e-300))
+            q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4]
+        return jnp.stack(q)
+
+    q = jnp.stack([branch(i) for i in range(4)])[k]
+    return q * jnp.sign(jnp.where(q[0] == 0.0, 1.0, q[0]))
+
+
+def euler_to_dcm(heading_rad, pitch_rad, roll_rad):
+    """Body-to-ENU DCM ``C_b^n`` from heading, pitch and roll.
+
+    Body axes are right-forward-up (x starboard, y forward, z up). Heading is measured
+    clockwise from North (a navigator's heading), pitch is bow-up positive about x, roll
+    is starboard-down positive about y: ``C_b^n = R_z(-heading) R_x(pitch) R_y(roll)``.
+    """
+    return rot_axis("z", -heading_rad) @ rot_axis("x", pitch_rad) @ rot_axis("y", roll_rad)
+
+
+def dcm_to_euler(cbn):
+    """Inverse of :func:`euler_to_dcm`: ``(heading_rad, pitch_rad, roll_rad)``, |pitch| < 90 deg."""
+    pitch = jnp.arcsin(jnp.clip(cbn[2, 1], -1.0, 1.0))
+    roll = jnp.arctan2(-cbn[2, 0], cbn[2, 2])
+    heading = jnp.arctan2(cbn[0, 1], cbn[1, 1])
+    return heading, pitch, roll
