@@ -124,16 +124,16 @@ class ImuErrors(eqx.Module):
             default = 3600.0 if name in CORRELATION else 0.0
             value = fields.get(name, np.full(shape, default))
             if not isinstance(value, jax.core.Tracer):
-                value = jnp.asarray(value, dtype=float)
-                if value.shape != shape:
-                    raise ValueError(f"{name}: expected shape {shape}, got {value.shape}")
-                if not bool(jnp.all(jnp.isfinite(value))):
-                    raise ValueError(f"{name}: coefficients must be finite, got {value}")
+                # Checked in NumPy: inside a jit trace even jnp.asarray(constant) is a tracer.
+                arr = np.asarray(value, dtype=float)
+                if arr.shape != shape:
+                    raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+                if not np.all(np.isfinite(arr)):
+                    raise ValueError(f"{name}: coefficients must be finite, got {arr}")
+                if name in CORRELATION and not float(arr) > 0.0:
+                    raise ValueError(f"{name}: correlation time must be positive, s, got {float(arr)}")
+                value = jnp.asarray(arr)
             setattr(self, name, value)
-        for name in CORRELATION:
-            v = getattr(self, name)
-            if not isinstance(v, jax.core.Tracer) and not float(v) > 0.0:
-                raise ValueError(f"{name}: correlation time must be positive, s, got {float(v)}")
 
     @classmethod
     def from_datasheet(

@@ -1,9 +1,15 @@
-"""Fixed-step time stepping shared by the engines: classic RK4 on pytrees, and a saving scan.
+"""Fixed-step time stepping shared by the engines: RK4 on pytrees, and a saving scan.
+
+The engines' right-hand sides depend on time only through the kinematics at the RK4 stage
+times ``t, t + dt/2, t + dt``; :func:`rk4_step` takes the right-hand side as a function of the
+stage index (0, 1, 1, 2), so those kinematics are evaluated once per stage time, batched.
 
 The saving scan runs ``n_saves`` chunks of ``save_every`` steps; each chunk is rematerialized
 under reverse-mode differentiation (``jax.checkpoint``), so a gradient through a 24 h run
 stores one carry per saved point instead of every intermediate of every step.
 """
+
+import math
 
 import jax
 import jax.numpy as jnp
@@ -13,12 +19,19 @@ def _axpy(a, x, y):
     return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
 
 
-def rk4_step(rhs, t, y, dt):
-    """One classic Runge-Kutta step of ``dy/dt = rhs(t, y)`` for a pytree ``y``."""
-    k1 = rhs(t, y)
-    k2 = rhs(t + dt / 2, _axpy(dt / 2, k1, y))
-    k3 = rhs(t + dt / 2, _axpy(dt / 2, k2, y))
-    k4 = rhs(t + dt, _axpy(dt, k3, y))
+STAGE_FRACTIONS = (0.0, 0.5, 1.0)
+"""Stage times of a step, as fractions of ``dt``."""
+
+
+def rk4_step(rhs, y, dt):
+    """One classic Runge-Kutta step of ``dy/dt = rhs(stage, y)`` for a pytree ``y``.
+
+    ``rhs(stage, y)`` evaluates the right-hand side at stage time ``STAGE_FRACTIONS[stage]``.
+    """
+    k1 = rhs(0, y)
+    k2 = rhs(1, _axpy(dt / 2, k1, y))
+    k3 = rhs(1, _axpy(dt / 2, k2, y))
+    k4 = rhs(2, _axpy(dt, k3, y))
     return jax.tree.map(
         lambda yi, a, b, c, d: yi + dt / 6 * (a + 2 * b + 2 * c + d), y, k1, k2, k3, k4
     )
@@ -50,10 +63,10 @@ def time_grid(duration_s, dt_s, save_dt_s=None):
     for name, value in (("duration_s", duration_s), ("dt_s", dt_s)):
         if isinstance(value, jax.core.Tracer):
             raise ValueError(f"{name}: must be a concrete number of seconds (it sets array shapes)")
-        if not (jnp.isfinite(value) and float(value) > 0.0):
+        if not (math.isfinite(float(value)) and float(value) > 0.0):
             raise ValueError(f"{name}: must be a finite positive number of seconds, got {value!r}")
     save_dt_s = dt_s if save_dt_s is None else save_dt_s
-    if not (jnp.isfinite(save_dt_s) and float(save_dt_s) > 0.0):
+    if not (math.isfinite(float(save_dt_s)) and float(save_dt_s) > 0.0):
         raise ValueError(f"save_dt_s: must be a finite positive number of seconds, got {save_dt_s!r}")
     save_every = round(float(save_dt_s) / float(dt_s))
     if save_every < 1 or abs(save_every * float(dt_s) - float(save_dt_s)) > 1e-9 * float(save_dt_s):

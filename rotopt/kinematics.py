@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from rotopt import earth
+from rotopt.integrate import STAGE_FRACTIONS
 from rotopt.rotations import vee
 
 
@@ -116,3 +117,23 @@ def position_rate(lat_rad, h_m, v_n_mps):
             v_n_mps[2],
         ]
     )
+
+
+def step_kinematics(motion, law, t, pos, dt):
+    """Kinematics at the RK4 stage times of the step ``[t, t + dt]`` and the true position at its end.
+
+    ``pos`` is the true ``(lat_rad, lon_rad, h_m)`` at ``t``. Stage positions are predicted with
+    the velocity at ``t``; they only set the latitude-dependent coefficients, which change by
+    ``v dt / R`` (below 1e-5 rad per step for any ship). The position is advanced with
+    Simpson's rule on the stage velocities.
+
+    Returns:
+        ``(kin, pos_next)``: :class:`Kinematics` batched over the stages ``(3, ...)``, and
+        ``(3,)`` position at ``t + dt``.
+    """
+    frac = jnp.array(STAGE_FRACTIONS)
+    rate0 = position_rate(pos[0], pos[2], motion.velocity_enu_mps(t))
+    stage_pos = pos[None, :] + (frac * dt)[:, None] * rate0[None, :]
+    kin = jax.vmap(lambda tt, p: kinematics(motion, law, tt, p[0], p[2]))(t + frac * dt, stage_pos)
+    rates = jax.vmap(position_rate)(stage_pos[:, 0], stage_pos[:, 2], kin.v_n_mps)
+    return kin, pos + dt / 6.0 * (rates[0] + 4.0 * rates[1] + rates[2])

@@ -25,8 +25,8 @@ With ``vertical="held"`` (the marine default: height comes from outside) ``dv_U`
 stay zero; ``vertical="free"`` integrates the unstable vertical channel.
 
 Integration is classic RK4 with fixed step ``dt_s``; the true position is integrated in the
-same scan. Everything is jit-compiled and differentiable (grad, jacfwd, vmap) in the law's
-parameters and the error coefficients.
+same scan (see :func:`rotopt.kinematics.step_kinematics`). Everything is jit-compiled and
+differentiable (grad, jacfwd, vmap) in the law's parameters and the error coefficients.
 """
 
 from typing import Literal
@@ -39,7 +39,7 @@ from jax.flatten_util import ravel_pytree
 from rotopt import earth, states
 from rotopt.imu import DETERMINISTIC, ImuErrors, ImuPrior
 from rotopt.integrate import rk4_step, scan_saved, time_grid
-from rotopt.kinematics import Kinematics, kinematics, position_rate
+from rotopt.kinematics import Kinematics, step_kinematics
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.motion import AbstractMotion
 from rotopt.rotations import skew
@@ -199,23 +199,21 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical):
     mask = _vertical_mask(vertical)
     p0 = motion.initial_position
 
-    def rhs_for(noise):
-        def rhs(t, y):
-            p, x = y
-            kin = kinematics(motion, law, t, p[0], p[2])
-            u = sensor_forcing(errors, kin, noise[:3], noise[3:])
-            return position_rate(p[0], p[2], kin.v_n_mps), (error_matrix(kin) @ x + u) * mask
-
-        return rhs
-
     def step(k, carry):
-        y, gm, rw = carry
+        (pos, x), gm, rw = carry
         t = k.astype(float) * dt
         if key is None:
             noise, gm_next, rw_next = jnp.zeros(6), gm, rw
         else:
             noise, gm_next, rw_next = _noise_draw(errors, key, k, dt, gm, rw)
-        return rk4_step(rhs_for(noise), t, y, dt), gm_next, rw_next
+        kin, pos_next = step_kinematics(motion, law, t, pos, dt)
+        f_mat = jax.vmap(error_matrix)(kin)
+        u = jax.vmap(sensor_forcing, in_axes=(None, 0, None, None))(errors, kin, noise[:3], noise[3:])
+
+        def rhs(stage, xs):
+            return (f_mat[stage] @ xs + u[stage]) * mask
+
+        return (pos_next, rk4_step(rhs, x, dt)), gm_next, rw_next
 
     if key is None:
         gm0 = jnp.zeros(6)
@@ -325,15 +323,16 @@ def _noise_covariance(law, errors, motion, dt, n_saves, save_every, vertical):
     sigma = jnp.concatenate([errors.gyro_bias_instability_rps, errors.accel_bias_instability_mps2])
     p_cov0 = jnp.zeros((n + 12, n + 12)).at[n : n + 6, n : n + 6].set(jnp.diag(sigma**2))
 
-    def rhs(t, y):
-        pos, cov = y
-        kin = kinematics(motion, law, t, pos[0], pos[2])
-        a, q = _noise_system(errors, kin, mask)
-        return position_rate(pos[0], pos[2], kin.v_n_mps), a @ cov + cov @ a.T + q
-
     def step(k, y):
-        pos, cov = rk4_step(rhs, k.astype(float) * dt, y, dt)
-        return pos, 0.5 * (cov + cov.T)
+        pos, cov = y
+        kin, pos_next = step_kinematics(motion, law, k.astype(float) * dt, pos, dt)
+        a, q = jax.vmap(_noise_system, in_axes=(None, 0, None))(errors, kin, mask)
+
+        def rhs(stage, c):
+            return a[stage] @ c + c @ a[stage].T + q[stage]
+
+        cov = rk4_step(rhs, cov, dt)
+        return pos_next, 0.5 * (cov + cov.T)
 
     saved, _ = scan_saved(
         step, (motion.initial_position, p_cov0), n_saves, save_every,
@@ -361,7 +360,9 @@ def covariance(
     with the bias processes. The two parts are independent and their variances add.
     """
     if not isinstance(prior, ImuPrior):
-        raise ValueError(f"prior: expected rotopt.ImuPrior (rotopt.imu.grade(name)), got {type(prior).__name__}")
+        raise ValueError(
+            f"prior: expected rotopt.ImuPrior (rotopt.imu.grade(name)), got {type(prior).__name__}"
+        )
     std = prior.std
     _check_inputs(law, std, motion)
     n_saves, save_every = time_grid(duration_s, dt_s, save_dt_s)

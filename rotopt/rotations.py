@@ -60,10 +60,12 @@ def exp_so3(rotvec_rad):
 def log_so3(dcm):
     """Rotation vector of a DCM, rad (angles below pi)."""
     cos_t = jnp.clip((jnp.trace(dcm) - 1.0) / 2.0, -1.0, 1.0)
-    theta = jnp.arccos(cos_t)
-    small = theta < 1e-6
+    # Near zero, arccos has an infinite slope: branch on cos_t and keep arccos away from 1 so
+    # that gradients stay finite at the identity (theta^2 ~ 2 (1 - cos_t) there).
+    small = cos_t > 1.0 - 5e-13
+    theta = jnp.arccos(jnp.where(small, 0.0, cos_t))
     sin_t = jnp.where(small, 1.0, jnp.sin(theta))
-    scale = jnp.where(small, 1.0 + theta**2 / 6.0, theta / sin_t)
+    scale = jnp.where(small, 1.0 + (1.0 - cos_t) / 3.0, theta / sin_t)
     return scale * vee(dcm)
 
 
@@ -111,18 +113,20 @@ def dcm_to_quat(dcm):
     k = jnp.argmax(cands)
     m = dcm
 
+    # 4 q_i^2 of each branch; the chosen one is >= 1. The branches not chosen get 1 instead,
+    # so that their (discarded) values and gradients stay finite, e.g. at 180 deg rotations.
+    args = 1.0 + 2.0 * cands - tr
+    args = args.at[0].set(1.0 + tr)
+
     def branch(i):
+        s = 2.0 * jnp.sqrt(jnp.where(k == i, args[i], 1.0))
         if i == 0:
-            s = 2.0 * jnp.sqrt(1.0 + tr)
             q = [s / 4, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
         elif i == 1:
-            s = 2.0 * jnp.sqrt(jnp.maximum(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 1e-300))
             q = [(m[2, 1] - m[1, 2]) / s, s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
         elif i == 2:
-            s = 2.0 * jnp.sqrt(jnp.maximum(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 1e-300))
             q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s]
         else:
-            s = 2.0 * jnp.sqrt(jnp.maximum(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 1e-300))
             q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4]
         return jnp.stack(q)
 

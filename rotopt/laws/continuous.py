@@ -56,4 +56,6 @@ class ContinuousRotation(AbstractRotationLaw):
     def period_s(self):
         if not self.reversal:
             return jnp.inf
-        return 2.0 * (self.turn_rad / jnp.abs(self.rate_rps) + self.ramp_s)
+        # Each gimbal repeats on its own; the law as a whole only when they all agree.
+        per_axis = 2.0 * (self.turn_rad / jnp.abs(self.rate_rps) + self.ramp_s)
+        return jnp.where(jnp.all(per_axis == per_axis[0]), per_axis[0], jnp.inf)

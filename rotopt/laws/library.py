@@ -44,8 +44,10 @@ _SEQ16 = (
 # swaps each pair of consecutive flips of that second half.
 _SEQ16_IMPROVED = _SEQ16[:8] + tuple(_SEQ16[8 + i] for i in (1, 0, 3, 2, 5, 4, 7, 6))
 # One flip every 5 minutes: +-90 deg about the outer axis visiting all four quadrants, +-180
-# deg about the azimuth axis. Each gimbal's flips alternate in sign as seen by the gyro on
-# its axis (outer flips happen at inner angles 0 and 180 deg), so scale-factor errors cancel.
+# deg about the azimuth axis. The outer flips happen at inner angles 0 and 180 deg, so the
+# x gyro sees them with alternating sign; the azimuth flips come in same-direction pairs
+# (+180, +180, -180, -180), which cancel the bias swept during the flips (SPEC section 9)
+# and the z gyro's scale-factor error over the cycle.
 _SEQ_5MIN = ((0, 90), (1, 180), (0, 90), (1, 180), (0, 90), (1, -180), (0, 90), (1, -180))
 # Single-axis four positions 0 -> 180 -> 270 -> 90 -> 0 deg.
 _SEQ_4POS = ((0, 180), (0, 90), (0, -180), (0, -90))
@@ -79,7 +81,13 @@ def _five_minute(*, flip_interval_s, flip_rate_dps, ramp_s):
 
 
 def _continuous(axes, *, rate_dps, ramp_s, turn_deg, reversal):
-    rate = jnp.broadcast_to(jnp.asarray(rate_dps, dtype=float), (len(axes),))
+    rate = jnp.asarray(rate_dps, dtype=float)
+    if rate.shape not in ((), (1,), (len(axes),)):
+        raise ValueError(
+            f"rate_dps: expected a scalar or {len(axes)} rates (one per gimbal), deg/s, got "
+            f"{rate_dps!r}"
+        )
+    rate = jnp.broadcast_to(rate, (len(axes),))
     return ContinuousRotation(
         axes=axes,
         rate_rps=rate * _DEG,

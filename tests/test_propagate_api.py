@@ -1,0 +1,185 @@
+"""Differentiability, batching, Monte Carlo agreement and input validation of the propagator."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rotopt
+from rotopt import laws, motion
+from rotopt.propagate import _propagate
+
+M = motion.Stationary(lat_deg=58.0)
+
+
+def _final_sq_error(law, errors, hours=24.0, dt_s=2.0):
+    r = rotopt.propagate(law, errors, M, duration_s=hours * 3600.0, dt_s=dt_s, save_dt_s=3600.0)
+    return jnp.sum(r.position_error_m[-1, :2] ** 2)
+
+
+def _central_difference(fn, x, h):
+    return (fn(x + h) - fn(x - h)) / (2.0 * h)
+
+
+ERRORS = rotopt.ImuErrors.from_datasheet(
+    gyro_bias_dph=(0.003, -0.002, 0.004), accel_bias_ug=(20.0, -10.0, 5.0), gyro_scale_ppm=5.0,
+    gyro_axis_arcsec=3.0, gyro_delay_ms=0.2, accel_lever_mm=3.0,
+)  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "field", "h"),
+    [
+        ("1axis-4pos", "dwell_s", 1e-6),
+        ("1axis-reversal", "ramp_s", 1e-7),
+        ("2axis-8pos", "flip_rate_rps", 1e-9),
+    ],
+)
+def test_gradient_wrt_law_parameter_matches_finite_differences(name, field, h):
+    """AD differentiates the discretized run exactly, so the finite-difference step must be far
+    below the scale (dt / number of flips) on which flip timing moves across the time grid."""
+    law = laws.get(name)
+
+    def loss(p):
+        return _final_sq_error(eqx.tree_at(lambda lw: getattr(lw, field), law, p), ERRORS)
+
+    p0 = getattr(law, field)
+    grad = jax.grad(loss)(p0)
+    fd = _central_difference(loss, p0, h)
+    assert float(jnp.abs(fd)) > 0.0
+    assert float(grad) == pytest.approx(float(fd), rel=2e-4)
+    assert float(jax.jacfwd(loss)(p0)) == pytest.approx(float(grad), rel=1e-9)
+
+
+@pytest.mark.slow
+def test_gradient_wrt_error_coefficients_matches_finite_differences():
+    law = laws.get("2axis-16pos")
+
+    def loss(bias):
+        return _final_sq_error(law, eqx.tree_at(lambda e: e.gyro_bias_rps, ERRORS, bias))
+
+    b0 = ERRORS.gyro_bias_rps
+    grad = jax.grad(loss)(b0)
+    for i in range(3):
+        e = jnp.zeros(3).at[i].set(1e-10)
+        fd = (loss(b0 + e) - loss(b0 - e)) / 2e-10
+        assert float(grad[i]) == pytest.approx(float(fd), rel=1e-5)
+
+
+def test_gradient_finite_at_degenerate_laws():
+    """Zero rotation rate, and flips with zero dwell (starting at t = 0)."""
+    still = laws.ContinuousRotation(axes=("z",), rate_rps=jnp.zeros(1), ramp_s=jnp.asarray(2.0),
+                                    turn_rad=jnp.asarray(2 * jnp.pi), reversal=False)  # fmt: skip
+    g = jax.grad(lambda r: _final_sq_error(eqx.tree_at(lambda lw: lw.rate_rps, still, r), ERRORS, hours=1.0))(
+        still.rate_rps
+    )
+    assert bool(jnp.all(jnp.isfinite(g))) and float(jnp.abs(g[0])) > 0.0
+    flips = laws.get("1axis-4pos", dwell_s=0.0)
+    g = jax.grad(lambda d: _final_sq_error(eqx.tree_at(lambda lw: lw.dwell_s, flips, d), ERRORS, hours=1.0))(
+        flips.dwell_s
+    )
+    assert bool(jnp.isfinite(g))
+
+
+def test_vmap_over_error_draws_and_laws_equals_python_loop():
+    prior = rotopt.imu.grade("navigation")
+    keys = jax.random.split(jax.random.key(3), 3)
+    draws = jax.vmap(prior.sample)(keys)
+    law = laws.get("1axis-4pos", dwell_s=60.0)
+
+    def run(law_, e):
+        return rotopt.propagate(law_, e, M, duration_s=1800.0, dt_s=2.0, save_dt_s=60.0).position_error_m
+
+    batched = jax.vmap(run, in_axes=(None, 0))(law, draws)
+    for i in range(3):
+        one = run(law, jax.tree.map(lambda a, i=i: a[i], draws))
+        np.testing.assert_allclose(batched[i], one, rtol=1e-12, atol=1e-12)
+
+    dwells = jnp.array([30.0, 60.0, 90.0])
+    first = jax.tree.map(lambda a: a[0], draws)
+    batched = jax.vmap(lambda d: run(eqx.tree_at(lambda lw: lw.dwell_s, law, d), first))(dwells)
+    for i, d in enumerate(dwells):
+        np.testing.assert_allclose(batched[i], run(laws.get("1axis-4pos", dwell_s=float(d)), first),
+                                   rtol=1e-12, atol=1e-12)  # fmt: skip
+
+
+def test_same_seed_same_numbers_and_noise_matches_covariance():
+    """Monte Carlo of noise realizations against the covariance channel (independent method)."""
+    errors = rotopt.ImuErrors.from_datasheet(
+        gyro_arw_dpsh=0.01, accel_vrw_ug_per_sqrthz=50.0, gyro_bias_instability_dph=0.01, gyro_bias_tau_s=600.0
+    )
+    prior = rotopt.ImuPrior(name="noise-only", std=errors)
+    law = laws.get("1axis-reversal")
+    kw = dict(duration_s=3600.0, dt_s=2.0, save_dt_s=600.0)
+
+    def run(key):
+        return rotopt.propagate(law, errors, M, key=key, **kw).position_error_m
+
+    a = run(jax.random.key(7))
+    np.testing.assert_array_equal(a, run(jax.random.key(7)))
+    assert not np.allclose(a, run(jax.random.key(8)))
+    n = 400
+    mc = jax.vmap(run)(jax.random.split(jax.random.key(0), n))
+    mc_std = np.std(np.asarray(mc), axis=0)[-1, :2]
+    cov = rotopt.covariance(law, prior, M, **kw)
+    expected = np.asarray(cov.position_std_m[-1, :2])
+    # Standard error of a sample std with n draws is about 1/sqrt(2n) = 3.5 %.
+    np.testing.assert_allclose(mc_std, expected, rtol=0.12)
+
+
+def test_deterministic_covariance_matches_monte_carlo_of_prior_draws():
+    prior = rotopt.ImuPrior(
+        name="small", std=rotopt.ImuErrors.from_datasheet(gyro_bias_dph=0.01, accel_bias_ug=50.0,
+                                                          gyro_scale_ppm=20.0, gyro_axis_arcsec=10.0)
+    )  # fmt: skip
+    law = laws.get("2axis-8pos", dwell_s=60.0)
+    kw = dict(duration_s=3600.0, dt_s=2.0, save_dt_s=900.0)
+    draws = jax.vmap(prior.sample)(jax.random.split(jax.random.key(1), 300))
+    mc = jax.vmap(lambda e: rotopt.propagate(law, e, M, **kw).position_error_m)(draws)
+    mc_std = np.std(np.asarray(mc), axis=0)[-1, :2]
+    cov = rotopt.covariance(law, prior, M, **kw)
+    np.testing.assert_allclose(mc_std, np.asarray(cov.position_std_m[-1, :2]), rtol=0.15)
+
+
+def test_no_retrace_for_new_coefficient_values():
+    law = laws.get("1axis-4pos", dwell_s=60.0)
+    kw = dict(duration_s=600.0, dt_s=2.0, save_dt_s=60.0)
+    rotopt.propagate(law, ERRORS, M, **kw)
+    before = _propagate._cached._cache_size()
+    for scale in (2.0, 3.0):
+        e = jax.tree.map(lambda a, s=scale: a * s, ERRORS)
+        rotopt.propagate(laws.get("1axis-4pos", dwell_s=30.0 * scale), e, M, **kw)
+    assert _propagate._cached._cache_size() == before
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "word"),
+    [
+        (dict(duration_s=0.0), "duration_s"),
+        (dict(duration_s=-5.0), "duration_s"),
+        (dict(duration_s=600.0, dt_s=0.0), "dt_s"),
+        (dict(duration_s=600.0, dt_s=float("nan")), "dt_s"),
+        (dict(duration_s=600.0, save_dt_s=7.5, dt_s=2.0), "save_dt_s"),
+        (dict(duration_s=601.0, dt_s=2.0), "duration_s"),
+        (dict(duration_s=600.0, vertical="floating"), "vertical"),
+        (dict(duration_s=600.0, initial_error=np.zeros(6)), "initial_error"),
+    ],
+)
+def test_bad_horizon_and_options_name_the_argument(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        rotopt.propagate(laws.get("none"), ERRORS, M, **kwargs)
+
+
+def test_bad_objects_name_the_argument():
+    with pytest.raises(ValueError, match="law"):
+        rotopt.propagate("1axis-4pos", ERRORS, M, duration_s=60.0)
+    with pytest.raises(ValueError, match="errors"):
+        rotopt.propagate(laws.get("none"), {"gyro_bias_dph": 1.0}, M, duration_s=60.0)
+    with pytest.raises(ValueError, match="motion"):
+        rotopt.propagate(laws.get("none"), ERRORS, 58.0, duration_s=60.0)
+    with pytest.raises(ValueError, match="prior"):
+        rotopt.covariance(laws.get("none"), ERRORS, M, duration_s=60.0)
+    with pytest.raises(ValueError, match="gyro_bias_rps"):
+        rotopt.ImuErrors(gyro_bias_rps=[1.0, float("inf"), 0.0])
