@@ -430,7 +430,7 @@ def test_continuous_gradient_matches_central_difference(reversal):
         ("1axis-4pos", {"ramp_s": 1.0, "dwell_s": 0.0}, (18 + 9 + 18 + 9) + 4 * 1.0),
         ("2axis-8pos", {"dwell_s": 60.0}, 8 * (60.0 + 18.0 + 2.0)),
         ("2axis-16pos", {"dwell_s": 100.0}, 16 * (100.0 + 18.0 + 2.0)),
-        ("2axis-16pos-improved", {}, 16 * (300.0 + 18.0 + 2.0)),
+        ("2axis-16pos-improved", {}, 16 * (180.0 + 18.0 + 2.0)),
         ("2axis-5min", {"flip_interval_s": 200.0}, 8 * 200.0),
         ("1axis-reversal", {"rate_dps": 12.0}, 2 * (30.0 + 2.0)),
         ("1axis-reversal", {"turn_deg": 720.0, "ramp_s": 4.0}, 2 * (120.0 + 4.0)),
@@ -502,3 +502,21 @@ def test_vmap_equals_a_python_loop(name):
         one = _call(law, jnp.asarray(t))  # one time, no vmap
         for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(stacked)):
             np.testing.assert_allclose(b[k], a, rtol=1e-14, atol=1e-15)
+
+
+def test_tri_axis_chain_rates_match_finite_differences():
+    """A three-gimbal chain (x outer, y middle, z inner) turning all gimbals at once."""
+    law = ContinuousRotation(
+        axes=("x", "y", "z"), rate_rps=jnp.array([3.0, -4.0, 5.0]) * DEG, ramp_s=jnp.asarray(2.0),
+        turn_rad=jnp.asarray(math.pi), reversal=True,
+    )  # fmt: skip
+    ts = np.array([0.7, 13.1, 47.9, 95.3])
+    minus, mid, plus = (_trajectory(law, ts + d) for d in (-H, 0.0, H))
+    for i, t in enumerate(ts):
+        theta = mid.angles_rad[i]
+        by_hand = _rot_np("x", theta[0]) @ _rot_np("y", theta[1]) @ _rot_np("z", theta[2])
+        np.testing.assert_allclose(mid.C_sb[i], by_hand, atol=1e-12)
+        c_dot = (plus.C_sb[i] - minus.C_sb[i]) / (2 * H)
+        np.testing.assert_allclose(mid.C_sb[i].T @ c_dot, _skew_np(mid.omega_bs_s_rps[i]), atol=1e-7)
+        w_dot = (plus.omega_bs_s_rps[i] - minus.omega_bs_s_rps[i]) / (2 * H)
+        np.testing.assert_allclose(mid.omegadot_bs_s_rps2[i], w_dot, atol=1e-7)

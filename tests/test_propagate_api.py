@@ -108,7 +108,8 @@ def test_vmap_over_error_draws_and_laws_equals_python_loop():
 def test_same_seed_same_numbers_and_noise_matches_covariance():
     """Monte Carlo of noise realizations against the covariance channel (independent method)."""
     errors = rotopt.ImuErrors.from_datasheet(
-        gyro_arw_dpsh=0.01, accel_vrw_ug_per_sqrthz=50.0, gyro_bias_instability_dph=0.01, gyro_bias_tau_s=600.0
+        gyro_arw_dpsh=0.01, accel_vrw_ug_per_sqrthz=50.0,
+        gyro_bias_instability_dph=0.01, gyro_bias_tau_s=600.0,
     )
     prior = rotopt.ImuPrior(name="noise-only", std=errors)
     law = laws.get("1axis-reversal")
