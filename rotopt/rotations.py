@@ -150,3 +150,8 @@ def dcm_to_euler(cbn):
     roll = jnp.arctan2(-cbn[2, 0], cbn[2, 2])
     heading = jnp.arctan2(cbn[0, 1], cbn[1, 1])
     return heading, pitch, roll
+
+
+def wrap_angle(angle_rad):
+    """Angle wrapped to ``(-pi, pi]``, rad."""
+    return jnp.arctan2(jnp.sin(angle_rad), jnp.cos(angle_rad))

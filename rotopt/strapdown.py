@@ -1,0 +1,285 @@
+"""Nonlinear reference: truth, IMU readings and a strapdown mechanization of the rotating SINS.
+
+This is the independent check of the linear propagator: a navigation algorithm as a real
+rotating SINS runs it, fed with increments of the true sensor outputs corrupted by the same
+:class:`rotopt.ImuErrors`.
+
+* Truth: the motion and the law give ``omega_is^s(t)`` and ``f^s(t)`` at any time
+  (:func:`rotopt.kinematics.kinematics`); each IMU interval's angle and velocity increments
+  are their integrals by 3-point Gauss-Legendre quadrature (exact to degree 5). Sensor errors
+  are evaluated at the same nodes and integrated with them, which is the same as integrating
+  corrupted rates. The true position is integrated with the same quadrature.
+* Mechanization, in the rotating sensor frame, ENU navigation frame, update interval of two
+  IMU samples: quaternion attitude with the two-sample coning correction, velocity with the
+  rotation and two-sample sculling corrections, Earth and transport rate, WGS-84 gravity and
+  Coriolis evaluated at the interval midpoint (one predictor pass), trapezoidal position.
+  Height (and vertical velocity) held to the reference or free, as in the propagator.
+* Gimbal angles reach only the attitude output in body axes
+  ``C_b^n = C_s^n (C_s^b(encoder angles))^T``; encoder errors (bias, hysteresis, time
+  offset to the IMU data) therefore change that output and not the navigation solution.
+"""
+
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rotopt import earth
+from rotopt.imu import ImuErrors
+from rotopt.integrate import scan_saved, time_grid
+from rotopt.kinematics import kinematics, position_rate
+from rotopt.laws.base import AbstractRotationLaw, chain_dcm
+from rotopt.motion import AbstractMotion
+from rotopt.propagate import _check_inputs, _vertical_mask, position_error_enu_m
+from rotopt.rotations import (
+    dcm_to_euler,
+    dcm_to_quat,
+    log_so3,
+    quat_from_rotvec,
+    quat_mul,
+    quat_to_dcm,
+    wrap_angle,
+)
+
+_GAUSS_X = np.array([0.5 - 0.5 * np.sqrt(0.6), 0.5, 0.5 + 0.5 * np.sqrt(0.6)])
+_GAUSS_W = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+class GimbalErrors(eqx.Module):
+    """Encoder errors of the gimbal chain (they reach the body-axes attitude output only).
+
+    Attributes:
+        encoder_bias_rad: ``(n_axes,)`` constant encoder angle errors, rad.
+        hysteresis_rad: ``(n_axes,)`` half-width of the encoder hysteresis, rad: the reading
+            lags by this angle against the direction of motion (smoothed over 0.01 deg/s).
+        time_offset_s: encoder angles are read this long before the IMU data they are paired
+            with (positive: the encoder lags the gyros), s.
+    """
+
+    encoder_bias_rad: jax.Array
+    hysteresis_rad: jax.Array
+    time_offset_s: jax.Array
+
+    def __init__(self, n_axes: int, encoder_bias_rad=0.0, hysteresis_rad=0.0, time_offset_s=0.0):
+        self.encoder_bias_rad = jnp.broadcast_to(jnp.asarray(encoder_bias_rad, dtype=float), (n_axes,))
+        self.hysteresis_rad = jnp.broadcast_to(jnp.asarray(hysteresis_rad, dtype=float), (n_axes,))
+        self.time_offset_s = jnp.asarray(time_offset_s, dtype=float)
+
+
+class SimulationResult(eqx.Module):
+    """Nonlinear-simulation errors (computed minus true) at the saved times.
+
+    Attributes:
+        t_s: ``(N,)`` s.
+        attitude_error_rad: ``(N, 3)`` phi-angle of the navigation attitude ``C_s^n``, ENU, rad.
+        velocity_error_mps: ``(N, 3)`` ENU, m/s.
+        position_error_m: ``(N, 3)`` East/North/Up, m.
+        lat_lon_h_error: ``(N, 3)`` rad, rad, m.
+        body_attitude_error_rad: ``(N, 3)`` heading, pitch, roll of the body-axes output
+            (through the encoder angles) minus true, rad.
+        true_lat_lon_h: ``(N, 3)`` rad, rad, m.
+    """
+
+    t_s: jax.Array
+    attitude_error_rad: jax.Array
+    velocity_error_mps: jax.Array
+    position_error_m: jax.Array
+    lat_lon_h_error: jax.Array
+    body_attitude_error_rad: jax.Array
+    true_lat_lon_h: jax.Array
+
+    @property
+    def horizontal_error_m(self):
+        """``(N,)`` horizontal position error, m."""
+        return jnp.hypot(self.position_error_m[..., 0], self.position_error_m[..., 1])
+
+
+def _increments(motion, law, errors, t0, dt, pos0, noise):
+    """Angle and velocity increments of one IMU interval, and the true position at its end."""
+    frac = jnp.asarray(_GAUSS_X)
+    w = jnp.asarray(_GAUSS_W) * dt
+    rate0 = position_rate(pos0[0], pos0[2], motion.velocity_enu_mps(t0))
+    node_pos = pos0[None, :] + (frac * dt)[:, None] * rate0[None, :]
+    kin = jax.vmap(lambda tt, p: kinematics(motion, law, tt, p[0], p[2]))(t0 + frac * dt, node_pos)
+
+    def errs(k):
+        dw = errors.gyro_error_s(k.omega_s_rps, k.omegadot_s_rps2, k.f_s_mps2)
+        dw = dw + k.C_sb.T @ errors.housing_drift_rps + k.C_sn.T @ errors.rhumb_drift_rps
+        df = errors.accel_error_s(k.f_s_mps2, k.fdot_s_mps3, k.omega_s_rps, k.omegadot_s_rps2)
+        return dw, df
+
+    dw, df = jax.vmap(errs)(kin)
+    dtheta = w @ (kin.omega_s_rps + dw) + noise[:3] * dt
+    dvel = w @ (kin.f_s_mps2 + df) + noise[3:] * dt
+    rates = jax.vmap(position_rate)(node_pos[:, 0], node_pos[:, 2], kin.v_n_mps)
+    return dtheta, dvel, pos0 + w @ rates
+
+
+def _nav_rates(pos, v):
+    w_ie = earth.earth_rate_n_rps(pos[0])
+    w_en = earth.transport_rate_n_rps(pos[0], pos[2], v)
+    return w_ie, w_en, earth.gravity_n_mps2(pos[0], pos[2])
+
+
+def mechanize(q, v, pos, inc1, inc2, interval_s, vertical, ref_h_m, ref_vu_mps):
+    """One strapdown update over two IMU samples ``inc = (dtheta_rad, dvel_mps)``.
+
+    ``q`` is the unit quaternion of ``C_s^n``; ``v`` ENU velocity, m/s; ``pos`` (lat, lon, h).
+    Returns the updated ``(q, v, pos)``.
+    """
+    (a1, u1), (a2, u2) = inc1, inc2
+    big_t = interval_s
+    alpha = a1 + a2
+    ups = u1 + u2
+    coning = 2.0 / 3.0 * jnp.cross(a1, a2)
+    dv_s = ups + 0.5 * jnp.cross(alpha, ups) + 2.0 / 3.0 * (jnp.cross(a1, u2) + jnp.cross(u1, a2))
+    c_sn = quat_to_dcm(q)
+
+    def velocity_update(pos_mid, v_mid):
+        w_ie, w_en, g = _nav_rates(pos_mid, v_mid)
+        zeta = (w_ie + w_en) * big_t
+        dv_sf = c_sn @ dv_s - 0.5 * jnp.cross(zeta, c_sn @ dv_s)
+        return v + dv_sf + (g - jnp.cross(2.0 * w_ie + w_en, v_mid)) * big_t, zeta
+
+    def position_update(v_new):
+        v_avg = 0.5 * (v + v_new)
+        pos_new = pos + position_rate(pos[0] + 0.5 * big_t * v_avg[1] / earth.radii_m(pos[0])[0],
+                                      pos[2], v_avg) * big_t  # fmt: skip
+        return pos_new
+
+    if vertical == "held":
+
+        def hold(vv, pp):
+            return vv.at[2].set(ref_vu_mps), pp.at[2].set(ref_h_m)
+    else:
+
+        def hold(vv, pp):
+            return vv, pp
+
+    v_pred, _ = velocity_update(pos, v)
+    v_pred, _ = hold(v_pred, pos)
+    pos_pred = position_update(v_pred)
+    v_new, zeta = velocity_update(0.5 * (pos + pos_pred), 0.5 * (v + v_pred))
+    v_new, _ = hold(v_new, pos)
+    pos_new = position_update(v_new)
+    v_new, pos_new = hold(v_new, pos_new)
+    q_new = quat_mul(quat_from_rotvec(-zeta), quat_mul(q, quat_from_rotvec(alpha + coning)))
+    return q_new / jnp.linalg.norm(q_new), v_new, pos_new
+
+
+def _encoder_cbs(law, gimbal, t):
+    """Body-from-sensor DCM as the encoders report it at IMU time ``t``."""
+    t_read = t - gimbal.time_offset_s
+    theta, theta_dot = jax.jvp(law.angles_rad, (t_read,), (jnp.ones_like(t_read),))
+    measured = theta + gimbal.encoder_bias_rad - gimbal.hysteresis_rad * jnp.tanh(theta_dot / 1.745e-4)
+    return chain_dcm(law.axes, measured)
+
+
+@eqx.filter_jit
+def _simulate(law, errors, motion, gimbal, key, dt, n_saves, save_every, vertical):
+    _vertical_mask(vertical)
+    big_t = 2.0 * dt
+    p0 = motion.initial_position
+    c_sn0 = motion.attitude_cbn(jnp.asarray(0.0)) @ law(jnp.asarray(0.0)).C_sb
+    q0 = dcm_to_quat(c_sn0)
+    v0 = motion.velocity_enu_mps(jnp.asarray(0.0))
+    white = jnp.concatenate([errors.gyro_arw_rad_per_sqrts, errors.accel_vrw_mps_per_sqrts])
+    sigma = jnp.concatenate([errors.gyro_bias_instability_rps, errors.accel_bias_instability_mps2])
+    tau = jnp.concatenate([jnp.full(3, errors.gyro_bias_tau_s), jnp.full(3, errors.accel_bias_tau_s)])
+    rrw = jnp.concatenate([errors.gyro_rrw_rps_per_sqrts, errors.accel_rrw_mps2_per_sqrts])
+    if key is None:
+        gm0 = jnp.zeros(6)
+    else:
+        key, key_init = jax.random.split(key)
+        gm0 = sigma * jax.random.normal(key_init, (6,))
+
+    def noise_for(k, gm, rw):
+        if key is None:
+            return jnp.zeros(6), gm, rw
+        xi = jax.random.normal(jax.random.fold_in(key, k), (3, 6))
+        a = jnp.exp(-dt / tau)
+        held = white / jnp.sqrt(dt) * xi[0] + gm + rw
+        return held, a * gm + sigma * jnp.sqrt(1.0 - a**2) * xi[1], rw + rrw * jnp.sqrt(dt) * xi[2]
+
+    def step(k, carry):
+        (q, v, pos), p_true, gm, rw = carry
+        t0 = k.astype(float) * big_t
+        n1, gm, rw = noise_for(2 * k, gm, rw)
+        th1, dv1, p_mid = _increments(motion, law, errors, t0, dt, p_true, n1)
+        n2, gm, rw = noise_for(2 * k + 1, gm, rw)
+        th2, dv2, p_end = _increments(motion, law, errors, t0 + dt, dt, p_mid, n2)
+        nav = mechanize(q, v, pos, (th1, dv1), (th2, dv2), big_t, vertical, p_end[2],
+                        motion.velocity_enu_mps(t0 + big_t)[2])  # fmt: skip
+        return nav, p_end, gm, rw
+
+    def save(carry):
+        (q, v, pos), p_true, _, _ = carry
+        return q, v, pos, p_true
+
+    carry0 = ((q0, v0, p0), p0, gm0, jnp.zeros(6))
+    (q, v, pos, p_true), _ = scan_saved(step, carry0, n_saves, save_every, save)
+    t = jnp.arange(n_saves + 1, dtype=float) * (save_every * big_t)
+
+    def errors_at(tt, qq, vv, pp, pt):
+        c_bn = motion.attitude_cbn(tt)
+        c_sn_true = c_bn @ law(tt).C_sb
+        c_sn = quat_to_dcm(qq)
+        phi = -log_so3(c_sn @ c_sn_true.T)
+        c_bn_out = c_sn @ _encoder_cbs(law, gimbal, tt).T
+        true_euler = jnp.stack(dcm_to_euler(c_bn))
+        out_euler = jnp.stack(dcm_to_euler(c_bn_out))
+        d_euler = wrap_angle(out_euler - true_euler)
+        return phi, vv - motion.velocity_enu_mps(tt), pp - pt, d_euler
+
+    phi, dv, dp, d_euler = jax.vmap(errors_at)(t, q, v, pos, p_true)
+    dp = dp.at[:, 1].set(wrap_angle(dp[:, 1]))
+    return SimulationResult(
+        t_s=t,
+        attitude_error_rad=phi,
+        velocity_error_mps=dv,
+        position_error_m=position_error_enu_m(p_true, dp),
+        lat_lon_h_error=dp,
+        body_attitude_error_rad=d_euler,
+        true_lat_lon_h=p_true,
+    )
+
+
+def simulate(
+    law: AbstractRotationLaw,
+    errors: ImuErrors,
+    motion: AbstractMotion,
+    *,
+    duration_s: float,
+    imu_rate_hz: float = 100.0,
+    save_dt_s: float = 60.0,
+    vertical: Literal["held", "free"] = "held",
+    gimbal_errors: GimbalErrors | None = None,
+    key=None,
+) -> SimulationResult:
+    """Run truth, corrupted IMU increments and the strapdown mechanization together.
+
+    Args:
+        law, errors, motion: as for :func:`rotopt.propagate`.
+        duration_s: horizon, s (a whole multiple of ``save_dt_s``).
+        imu_rate_hz: IMU sample rate, Hz (the mechanization updates at half of it).
+        save_dt_s: output spacing, s (a whole multiple of two IMU samples).
+        vertical: ``"held"`` (height and vertical velocity from the reference) or ``"free"``.
+        gimbal_errors: encoder errors (body-axes attitude output only).
+        key: ``jax.random`` key for one realization of the noise terms.
+    """
+    _check_inputs(law, errors, motion)
+    if not (isinstance(imu_rate_hz, int | float) and 1.0 <= float(imu_rate_hz) <= 10000.0):
+        raise ValueError(f"imu_rate_hz: must be a number of Hz in [1, 10000], got {imu_rate_hz!r}")
+    dt = 1.0 / float(imu_rate_hz)
+    n_saves, save_every = time_grid(duration_s, 2.0 * dt, save_dt_s)
+    _vertical_mask(vertical)
+    if gimbal_errors is None:
+        gimbal_errors = GimbalErrors(len(law.axes))
+    if gimbal_errors.encoder_bias_rad.shape != (len(law.axes),):
+        raise ValueError(
+            f"gimbal_errors: expected {len(law.axes)} gimbal axes to match the law, got "
+            f"{gimbal_errors.encoder_bias_rad.shape[0]}"
+        )
+    return _simulate(law, errors, motion, gimbal_errors, key, dt, n_saves, save_every, vertical)

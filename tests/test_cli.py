@@ -1,0 +1,172 @@
+"""The command line (``rotopt compare``) and the law-table experiment, on short horizons."""
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from rotopt import cli, report
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ["--hours", "0.5", "--dt-s", "2"]
+ROW_KEYS = {
+    "law",
+    "description",
+    "final_rms_m",
+    "final_rms_nmi",
+    "rms_nmi_per_h",
+    "improvement_over_none",
+    "sample_final_error_m",
+    "top_terms",
+}
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    """One short comparison (``none`` is added as the baseline), run once for the module."""
+    out = tmp_path_factory.mktemp("compare")
+    status = cli.main(["compare", *SHORT, "--laws", "1axis-4pos", "--out", str(out)])
+    return out, status
+
+
+@pytest.mark.slow
+def test_compare_writes_summary_and_figures(compared, capsys):
+    out, status = compared
+    assert status == 0
+    for name in ("summary.json", "summary.md", "position_error.png", "term_budget.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert not list(out.rglob("*.tmp")), "atomic writes left temporary files"
+    assert (out / "position_error.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["grade"] == "navigation"
+    assert summary["config"]["laws"] == ["none", "1axis-4pos"]
+    rows = {r["law"]: r for r in summary["laws"]}
+    assert set(rows) == {"none", "1axis-4pos"}
+    for row in rows.values():
+        assert set(row) == ROW_KEYS
+        for key in ("final_rms_m", "final_rms_nmi", "rms_nmi_per_h", "improvement_over_none",
+                    "sample_final_error_m"):  # fmt: skip
+            assert math.isfinite(row[key]) and row[key] > 0.0, (row["law"], key)
+        assert row["final_rms_nmi"] == pytest.approx(row["final_rms_m"] / 1852.0)
+        assert row["rms_nmi_per_h"] == pytest.approx(row["final_rms_nmi"] / 0.5)
+        assert len(row["top_terms"]) == 3
+        top = [t["rms_m"] for t in row["top_terms"]]
+        assert top == sorted(top, reverse=True) and top[0] <= row["final_rms_m"] * (1 + 1e-9)
+    assert rows["none"]["improvement_over_none"] == pytest.approx(1.0)
+    ratio = rows["none"]["final_rms_m"] / rows["1axis-4pos"]["final_rms_m"]
+    assert rows["1axis-4pos"]["improvement_over_none"] == pytest.approx(ratio)
+
+    md = (out / "summary.md").read_text()
+    assert "| 1axis-4pos |" in md and "| none |" in md
+
+
+@pytest.mark.slow
+def test_compare_resumes_from_cache(compared, monkeypatch, capsys):
+    out, _ = compared
+    capsys.readouterr()
+    calls = []
+    monkeypatch.setattr(cli, "_evaluate", lambda *a, **k: calls.append(a) or pytest.fail("recomputed"))
+    assert cli.main(["compare", *SHORT, "--laws", "1axis-4pos", "--out", str(out)]) == 0
+    assert calls == []
+    printed = capsys.readouterr().out
+    assert printed == (out / "summary.md").read_text().split("\n\n", 1)[1]
+
+
+def test_compare_recomputes_when_fresh_or_settings_change(tmp_path, monkeypatch, capsys):
+    """The cache key holds the settings: another seed or ``--fresh`` recomputes."""
+    calls = []
+
+    def fake(name, prior, base, duration_s, dt_s, seed):
+        calls.append((name, seed))
+        n = round(duration_s / 60.0) + 1
+        return {
+            "law": name,
+            "description": "fake",
+            "t_s": [60.0 * i for i in range(n)],
+            "horizontal_rms_m": [1.0 + i for i in range(n)],
+            "sample_horizontal_error_m": [2.0 + i for i in range(n)],
+            "term_final_rms_m": {"gyro_bias_rps": 3.0, "noise": 1.0, "accel_bias_mps2": 2.0},
+        }
+
+    monkeypatch.setattr(cli, "_evaluate", fake)
+    args = ["compare", "--hours", "0.1", "--laws", "none", "--out", str(tmp_path)]
+    assert cli.main(args) == 0
+    assert cli.main(args) == 0
+    assert calls == [("none", 0)]
+    assert cli.main([*args, "--seed", "3"]) == 0
+    assert cli.main([*args, "--seed", "3", "--fresh"]) == 0
+    assert calls == [("none", 0), ("none", 3), ("none", 3)]
+    # A truncated cache file (an interrupted write elsewhere) is recomputed, not an error.
+    (tmp_path / "laws" / "none.json").write_text("{")
+    assert cli.main([*args, "--seed", "3"]) == 0
+    assert len(calls) == 4
+    row = json.loads((tmp_path / "summary.json").read_text())["laws"][0]
+    assert [t["term"] for t in row["top_terms"]] == ["gyro_bias_rps", "accel_bias_mps2", "noise"]
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["compare", "--laws", "none,spin-doctor"], "spin-doctor"),
+        (["compare", "--laws", "none,,1axis-4pos"], "--laws"),
+        (["compare", "--grade", "consumer"], "consumer"),
+        (["compare", "--hours", "0"], "--hours"),
+        (["compare", "--hours", "-3"], "--hours"),
+        (["compare", "--hours", "nan"], "--hours"),
+        (["compare", "--hours", "0.001"], "minutes"),
+        (["compare", "--lat-deg", "95"], "--lat-deg"),
+        (["compare", "--lat-deg", "-90"], "--lat-deg"),
+        (["compare", "--dt-s", "0"], "--dt-s"),
+        (["compare", "--dt-s", "7"], "--dt-s"),
+        (["compare", "--seed", "x"], "--seed"),
+        (["frobnicate"], "frobnicate"),
+        ([], "command"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(argv, fragment, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*argv, "--out", str(tmp_path)] if argv and argv[0] == "compare" else argv)
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert "\n" not in err, err
+    assert err.startswith("rotopt: error: ") and fragment in err, err
+    assert "Traceback" not in captured.err and captured.out == ""
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_library_value_error_becomes_exit_2(tmp_path, monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise ValueError("duration_s: must be a whole multiple of save_dt_s=60.0 s,\n got 1 s")
+
+    monkeypatch.setattr(cli, "_evaluate", broken)
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["compare", "--laws", "none", "--out", str(tmp_path), "--fresh"])
+    assert exc.value.code == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("rotopt")]
+    assert lines == ["rotopt: error: duration_s: must be a whole multiple of save_dt_s=60.0 s, got 1 s"]
+
+
+def test_atomic_write_keeps_old_file_on_error(tmp_path):
+    path = tmp_path / "a.json"
+    report.write_json(path, {"x": 1})
+    with pytest.raises(ValueError):
+        report.write_json(path, {"x": float("nan")})
+    assert json.loads(path.read_text()) == {"x": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
+
+
+@pytest.mark.slow
+def test_law_table_experiment_runs(capsys):
+    spec = importlib.util.spec_from_file_location("law_table", ROOT / "experiments" / "law_table.py")
+    law_table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(law_table)
+    rows = law_table.main(["--hours", "0.5", "--dt-s", "2", "--laws", "none,2axis-16pos"])
+    assert [r["law"] for r in rows] == ["none", "2axis-16pos"]
+    for r in rows:
+        assert all(math.isfinite(r[k]) and r[k] > 0.0 for k in ("rms_m", "bias_m", "propagate_s"))
+    out = capsys.readouterr().out
+    assert "| none |" in out and "| 2axis-16pos |" in out and "nmi" in out

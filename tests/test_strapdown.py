@@ -1,0 +1,109 @@
+"""The nonlinear mechanization against the linear propagator (an independent second method).
+
+CI runs each agreement case over 30 min at 50 Hz; ``ROTOPT_FULL_HORIZON=1`` runs the issue's
+4 h at 100 Hz (``experiments/agreement.py`` prints the whole table).
+"""
+
+import math
+import os
+
+import jax
+import numpy as np
+import pytest
+
+import rotopt
+from rotopt import laws, motion
+from rotopt.strapdown import GimbalErrors, simulate
+
+FULL = os.environ.get("ROTOPT_FULL_HORIZON") == "1"
+HOURS, RATE_HZ = (4.0, 100.0) if FULL else (0.5, 50.0)
+MOTIONS = {
+    "fixed": motion.Stationary(lat_deg=58.0, heading_deg=30.0),
+    "ship": motion.Ship(lat_deg=58.0, speed_kn=12.0, course_deg=45.0, turns=((1800.0, 60.0),)),
+}
+TERMS = {
+    "bias": dict(gyro_bias_dph=(0.01, -0.008, 0.012), accel_bias_ug=(20.0, -30.0, 10.0)),
+    "scale factor": dict(gyro_scale_ppm=(10.0, -8.0, 12.0), accel_scale_ppm=(30.0, -20.0, 25.0)),
+    "axis angles": dict(
+        gyro_axis_arcsec=(5.0, -4.0, 6.0, 3.0, -5.0, 4.0), accel_axis_arcsec=(5.0, -6.0, 4.0)
+    ),
+    "asymmetry": dict(gyro_asymmetry_ppm=(10.0, 10.0, 10.0)),
+    "delays": dict(gyro_delay_ms=(1.0, 1.5, 2.0), accel_delay_ms=(2.0, 1.0, 1.5)),
+    "size effect": dict(accel_lever_mm=[[10.0, 5.0, -5.0], [-5.0, 10.0, 5.0], [5.0, -5.0, 10.0]]),
+}
+FLOOR_M = 0.05  # numerical floor allowance of the comparison over the horizon, m
+
+
+def _stack(errors):
+    return jax.tree.map(lambda *a: np.stack(a), *errors)
+
+
+@pytest.mark.parametrize("name", ["none", "1axis-continuous", "1axis-reversal", "1axis-4pos",
+                                  "2axis-16pos", "2axis-5min", "2axis-continuous"])  # fmt: skip
+def test_error_free_imu_drifts_at_numerical_floor(name):
+    """Measured floor at 100 Hz over 1 h on the rolling, turning ship: 1.4 mm (none) to 21 mm
+    (2axis-continuous); it falls 4x per doubling of the IMU rate (two-sample algorithms)."""
+    r = simulate(laws.get(name), rotopt.ImuErrors(), MOTIONS["ship"], duration_s=600.0, imu_rate_hz=100.0)
+    assert float(np.max(np.abs(r.position_error_m))) < 0.01
+    assert float(np.max(np.abs(r.attitude_error_rad))) < 1e-8
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", list(MOTIONS))
+@pytest.mark.parametrize("name", ["none", "1axis-continuous", "1axis-reversal", "1axis-4pos",
+                                  "2axis-16pos", "2axis-5min", "2axis-continuous"])  # fmt: skip
+def test_mechanization_matches_linear_propagator_per_term(name, where):
+    law, m = laws.get(name), MOTIONS[where]
+    batch = _stack([rotopt.ImuErrors.from_datasheet(**kw) for kw in TERMS.values()])
+    duration = HOURS * 3600.0
+    nonlinear = jax.vmap(
+        lambda e: simulate(law, e, m, duration_s=duration, imu_rate_hz=RATE_HZ).position_error_m
+    )(batch)
+    linear = jax.vmap(lambda e: rotopt.propagate(law, e, m, duration_s=duration, dt_s=0.5, save_dt_s=60.0)
+                      .position_error_m)(batch)  # fmt: skip
+    for i, term in enumerate(TERMS):
+        peak = float(np.max(np.abs(linear[i][:, :2])))
+        diff = float(np.max(np.abs(nonlinear[i][:, :2] - linear[i][:, :2])))
+        assert diff <= 0.02 * peak + FLOOR_M, f"{term}: max difference {diff:.3f} m, peak {peak:.3f} m"
+
+
+def test_heading_jump_at_reversal_is_time_offset_times_rate_change():
+    rate_dps, tau = 6.0, 0.01
+    law = laws.get("1axis-reversal", rate_dps=rate_dps)
+    r = simulate(
+        law, rotopt.ImuErrors(), MOTIONS["fixed"], duration_s=124.0, imu_rate_hz=100.0, save_dt_s=2.0,
+        gimbal_errors=GimbalErrors(1, time_offset_s=tau),
+    )  # fmt: skip
+    t = np.asarray(r.t_s)
+    heading_error = np.asarray(r.body_attitude_error_rad[:, 0])
+    before = heading_error[(t > 10.0) & (t < 58.0)]
+    after = heading_error[(t > 70.0) & (t < 118.0)]
+    rate_change = 2.0 * math.radians(rate_dps)
+    # Each plateau is flat (the lag tau * rate), and the jump between them is tau * rate change.
+    assert np.ptp(before) < 1e-3 * tau * rate_change
+    assert abs(np.mean(after) - np.mean(before)) == pytest.approx(tau * rate_change, rel=1e-3)
+
+
+def test_encoder_errors_reach_attitude_output_not_navigation():
+    law = laws.get("2axis-8pos", dwell_s=30.0)
+    e = rotopt.ImuErrors.from_datasheet(gyro_bias_dph=0.01)
+    kw = dict(duration_s=600.0, imu_rate_hz=50.0, save_dt_s=10.0)
+    clean = simulate(law, e, MOTIONS["fixed"], **kw)
+    gimbal = GimbalErrors(2, encoder_bias_rad=(1e-4, -2e-4), hysteresis_rad=5e-5, time_offset_s=0.002)
+    dirty = simulate(law, e, MOTIONS["fixed"], gimbal_errors=gimbal, **kw)
+    np.testing.assert_array_equal(dirty.position_error_m, clean.position_error_m)
+    np.testing.assert_array_equal(dirty.attitude_error_rad, clean.attitude_error_rad)
+    diff = np.max(
+        np.abs(np.asarray(dirty.body_attitude_error_rad) - np.asarray(clean.body_attitude_error_rad))
+    )
+    assert 5e-5 < diff < 1e-3
+
+
+def test_bad_input_names_the_argument():
+    with pytest.raises(ValueError, match="imu_rate_hz"):
+        simulate(laws.get("none"), rotopt.ImuErrors(), MOTIONS["fixed"], duration_s=60.0, imu_rate_hz=0.0)
+    with pytest.raises(ValueError, match="gimbal_errors"):
+        simulate(laws.get("none"), rotopt.ImuErrors(), MOTIONS["fixed"], duration_s=60.0,
+                 gimbal_errors=GimbalErrors(2))  # fmt: skip
+    with pytest.raises(ValueError, match="duration_s"):
+        simulate(laws.get("none"), rotopt.ImuErrors(), MOTIONS["fixed"], duration_s=-1.0)
