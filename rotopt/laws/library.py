@@ -34,28 +34,55 @@ _DEG = math.pi / 180.0
 # Dual-axis 16-position sequence of Zha, Chang & He (2020), "Comprehensive error compensation
 # for dual-axis rotational inertial navigation system", IEEE Sensors J. 20(7), 3788-3802
 # (the review's ref. [46]; the same table is in the PSINS toolbox, demo test_RSINS_2_axis.m).
-# Steps as (gimbal, angle deg) with gimbal 0 = outer (x), 1 = inner (z).
-_SEQ16 = (
+# Steps as (axis, angle deg) with axis 0 = x, 1 = z, each a rotation about the IMU's own
+# (sensor) axis, as the published tables give them; see _sensor_to_gimbal.
+_SEQ16_IMU = (
     (1, 180), (0, -180), (1, 180), (0, -180), (0, -180), (1, 180), (0, -180), (1, 180),
     (1, -180), (0, 180), (1, -180), (0, 180), (0, 180), (1, -180), (0, 180), (1, -180),
 )  # fmt: skip
-# The improved order (PSINS demo test_RSINS_2_axis.m, "improved-16 scheme"): the second half
-# of the published sequence undoes the first flip by flip in reverse order; the improved order
-# swaps each pair of consecutive flips of that second half.
-_SEQ16_IMPROVED = _SEQ16[:8] + tuple(_SEQ16[8 + i] for i in (1, 0, 3, 2, 5, 4, 7, 6))
-# One flip every 5 minutes: +-90 deg about the outer axis visiting all four quadrants, +-180
-# deg about the azimuth axis. The outer flips happen at inner angles 0 and 180 deg, so the
-# x gyro sees them with alternating sign; the azimuth flips come in same-direction pairs
-# (+180, +180, -180, -180), which cancel the bias swept during the flips (SPEC section 9)
-# and the z gyro's scale-factor error over the cycle.
-_SEQ_5MIN = ((0, 90), (1, 180), (0, 90), (1, 180), (0, 90), (1, -180), (0, 90), (1, -180))
+# The improved order (PSINS demo test_RSINS_2_axis.m, "improved-16 scheme"): each pair of
+# consecutive flips in the second half swapped.
+_SEQ16_IMPROVED_IMU = _SEQ16_IMU[:8] + tuple(_SEQ16_IMU[8 + i] for i in (1, 0, 3, 2, 5, 4, 7, 6))
+
+
+def _sensor_to_gimbal(seq):
+    """Turn flips about the IMU's x/z axes into gimbal-angle steps of the x-outer, z-inner chain.
+
+    A turn about sensor z is a turn of the inner gimbal. A turn by ``a`` about sensor x is a turn
+    of the outer gimbal by ``a`` when the inner angle is 0 and by ``-a`` when it is 180 deg
+    (``R_z(180) R_x(a) = R_x(-a) R_z(180)``). Measured with rotopt.covariance (24 h, 58 deg N,
+    3 ppm / 3 arcsec gyros, heading 45 deg), read as gimbal angles instead the 8-position half
+    leaves a 1625 m scale-factor term, against 51 m read as IMU axes.
+    """
+    out, inner_deg = [], 0
+    for axis, angle in seq:
+        if axis == 1:
+            inner_deg = (inner_deg + angle) % 360
+            out.append((1, angle))
+        else:
+            if inner_deg not in (0, 180):
+                raise ValueError("outer flips of a tabulated sequence need the inner gimbal at 0 or 180 deg")
+            out.append((0, -angle if inner_deg == 180 else angle))
+    return tuple(out)
+
+
+_SEQ16 = _sensor_to_gimbal(_SEQ16_IMU)
+_SEQ16_IMPROVED = _sensor_to_gimbal(_SEQ16_IMPROVED_IMU)
+# One flip every 5 minutes: +90 deg about the outer axis (visiting all four quadrants) and
+# +-180 deg about the azimuth axis. The azimuth flips happen at outer angles 90, 180, 270, 0
+# deg; alternating their sign makes the z gyro's scale-factor error cancel over the cycle
+# (their sensor-z directions in body axes add up to zero). The outer flips all turn the same
+# way, so the x gyro's scale-factor error leaves k * 360 deg per cycle about body x; reversing
+# them too needs 16 flips, an 80 min cycle on the Schuler period.
+_SEQ_5MIN = ((0, 90), (1, 180), (0, 90), (1, -180), (0, 90), (1, 180), (0, 90), (1, -180))
 # Single-axis four positions 0 -> 180 -> 270 -> 90 -> 0 deg.
 _SEQ_4POS = ((0, 180), (0, 90), (0, -180), (0, -90))
 
 _FLIP_DEFAULTS = {"dwell_s": 300.0, "flip_rate_dps": 10.0, "ramp_s": 2.0}
 # 16 flips with 300 s dwells make an 85 min cycle, on the Schuler period (84.4 min): the
-# scale-factor residual then resonates (24 h RMS 1959 m vs 1295 m for a navigation grade,
-# measured with rotopt.covariance). 180 s dwells give a 53 min cycle.
+# residuals resonate (navigation grade, 24 h RMS with rotopt.covariance: 1346 m for
+# 2axis-16pos and 4504 m for the improved order, against 1283 m and 1265 m with 180 s dwells,
+# a 53 min cycle).
 _FLIP16_DEFAULTS = {**_FLIP_DEFAULTS, "dwell_s": 180.0}
 
 
@@ -138,7 +165,7 @@ _LIBRARY = {
     "2axis-5min": (
         _five_minute,
         {"flip_interval_s": 300.0, "flip_rate_dps": 10.0, "ramp_s": 2.0},
-        "a flip every 5 min: +-180 deg azimuth, +-90 deg outer through all quadrants",
+        "a flip every 5 min: +-180 deg azimuth, +90 deg outer through all four quadrants",
     ),
     "2axis-continuous": (
         lambda **p: _continuous(("x", "z"), reversal=True, **p),
