@@ -174,8 +174,7 @@ class ImuErrors(eqx.Module):
                 arr = np.broadcast_to(arr, shape)
             except ValueError:
                 raise ValueError(
-                    f"{name}: expected a scalar or shape {shape} in datasheet units, got shape "
-                    f"{arr.shape}"
+                    f"{name}: expected a scalar or shape {shape} in datasheet units, got shape {arr.shape}"
                 ) from None
             return arr * scale
 
@@ -197,9 +196,7 @@ class ImuErrors(eqx.Module):
             gyro_arw_rad_per_sqrts=f("gyro_arw_rad_per_sqrts", gyro_arw_dpsh, _DEG / sqrt_h),
             accel_vrw_mps_per_sqrts=f("accel_vrw_mps_per_sqrts", accel_vrw_ug_per_sqrthz, _UG),
             gyro_bias_instability_rps=f("gyro_bias_instability_rps", gyro_bias_instability_dph, _DPH),
-            accel_bias_instability_mps2=f(
-                "accel_bias_instability_mps2", accel_bias_instability_ug, _UG
-            ),
+            accel_bias_instability_mps2=f("accel_bias_instability_mps2", accel_bias_instability_ug, _UG),
             gyro_rrw_rps_per_sqrts=f("gyro_rrw_rps_per_sqrts", gyro_rrw_dph_per_sqrth, _DPH / sqrt_h),
             accel_rrw_mps2_per_sqrts=f("accel_rrw_mps2_per_sqrts", accel_rrw_ug_per_sqrth, _UG / sqrt_h),
             gyro_bias_tau_s=gyro_bias_tau_s,
@@ -222,6 +219,30 @@ class ImuErrors(eqx.Module):
         return eqx.tree_at(
             lambda e: [getattr(e, n) for n in NOISE], self, [jnp.zeros(s) for s in NOISE.values()]
         )
+
+    # --- noise processes -----------------------------------------------------------------
+    def noise_parameters(self):
+        """``(white, sigma, tau_s, rrw)``, each ``(6,)`` gyro then accelerometer: white-noise
+        random walks, Gauss-Markov sigmas and correlation times, bias random walks (SI)."""
+        white = jnp.concatenate([self.gyro_arw_rad_per_sqrts, self.accel_vrw_mps_per_sqrts])
+        sigma = jnp.concatenate([self.gyro_bias_instability_rps, self.accel_bias_instability_mps2])
+        tau = jnp.concatenate([jnp.full(3, self.gyro_bias_tau_s), jnp.full(3, self.accel_bias_tau_s)])
+        rrw = jnp.concatenate([self.gyro_rrw_rps_per_sqrts, self.accel_rrw_mps2_per_sqrts])
+        return white, sigma, tau, rrw
+
+    def noise_start(self, key):
+        """Initial ``(gauss_markov, random_walk)`` bias states ``(6,)``: stationary and zero."""
+        _, sigma, _, _ = self.noise_parameters()
+        return sigma * jax.random.normal(key, (6,)), jnp.zeros(6)
+
+    def noise_step(self, key, k, dt, gm, rw):
+        """Sensor noise held over sample ``k`` of length ``dt`` (s), gyro then accelerometer
+        ``(6,)``, and the bias states after it (exact Gauss-Markov discretization)."""
+        white, sigma, tau, rrw = self.noise_parameters()
+        xi = jax.random.normal(jax.random.fold_in(key, k), (3, 6))
+        held = white / jnp.sqrt(dt) * xi[0] + gm + rw
+        a = jnp.exp(-dt / tau)
+        return held, a * gm + sigma * jnp.sqrt(1.0 - a**2) * xi[1], rw + rrw * jnp.sqrt(dt) * xi[2]
 
     # --- sensor error evaluation -------------------------------------------------------------
     def gyro_matrix(self):
@@ -252,12 +273,7 @@ class ImuErrors(eqx.Module):
         tangential = jnp.cross(omegadot_s, r)
         centripetal = jnp.cross(omega_s, jnp.cross(omega_s, r))
         size = jnp.diagonal(tangential + centripetal)
-        return (
-            self.accel_bias_mps2
-            + self.accel_matrix() @ f_s
-            - self.accel_delay_s * fdot_s
-            + size
-        )
+        return self.accel_bias_mps2 + self.accel_matrix() @ f_s - self.accel_delay_s * fdot_s + size
 
 
 class ImuPrior(eqx.Module):
@@ -274,8 +290,7 @@ class ImuPrior(eqx.Module):
         """One draw of the deterministic coefficients; noise parameters are copied."""
         keys = jax.random.split(key, len(DETERMINISTIC))
         draws = [
-            getattr(self.std, n) * jax.random.normal(k, DETERMINISTIC[n])
-            for n, k in zip(DETERMINISTIC, keys)
+            getattr(self.std, n) * jax.random.normal(k, DETERMINISTIC[n]) for n, k in zip(DETERMINISTIC, keys)
         ]
         return eqx.tree_at(lambda e: [getattr(e, n) for n in DETERMINISTIC], self.std, draws)
 

@@ -159,9 +159,7 @@ class PropagationResult(eqx.Module):
 
 def _check_inputs(law, errors, motion):
     if not isinstance(law, AbstractRotationLaw):
-        raise ValueError(
-            f"law: expected a rotation law (rotopt.laws.get(name)), got {type(law).__name__}"
-        )
+        raise ValueError(f"law: expected a rotation law (rotopt.laws.get(name)), got {type(law).__name__}")
     if not isinstance(errors, ImuErrors):
         raise ValueError(f"errors: expected rotopt.ImuErrors, got {type(errors).__name__}")
     if not isinstance(motion, AbstractMotion):
@@ -174,24 +172,9 @@ def _initial_state(initial_error):
     x0 = jnp.asarray(initial_error, dtype=float)
     if x0.shape != (states.N_NAV,):
         raise ValueError(
-            f"initial_error: expected shape (9,) (phi rad, dv m/s, dlat rad, dlon rad, dh m), "
-            f"got {x0.shape}"
+            f"initial_error: expected shape (9,) (phi rad, dv m/s, dlat rad, dlon rad, dh m), got {x0.shape}"
         )
     return x0
-
-
-def _noise_draw(errors: ImuErrors, key, k, dt, gm, rw):
-    """Sensor-frame noise held over step ``k``, and the noise states after the step."""
-    xi = jax.random.normal(jax.random.fold_in(key, k), (4, 6))
-    white = jnp.concatenate([errors.gyro_arw_rad_per_sqrts, errors.accel_vrw_mps_per_sqrts])
-    sigma = jnp.concatenate([errors.gyro_bias_instability_rps, errors.accel_bias_instability_mps2])
-    tau = jnp.concatenate([jnp.full(3, errors.gyro_bias_tau_s), jnp.full(3, errors.accel_bias_tau_s)])
-    rrw = jnp.concatenate([errors.gyro_rrw_rps_per_sqrts, errors.accel_rrw_mps2_per_sqrts])
-    held = white / jnp.sqrt(dt) * xi[0] + gm + rw
-    a = jnp.exp(-dt / tau)
-    gm_next = a * gm + sigma * jnp.sqrt(1.0 - a**2) * xi[1]
-    rw_next = rw + rrw * jnp.sqrt(dt) * xi[2]
-    return held, gm_next, rw_next
 
 
 @eqx.filter_jit
@@ -205,7 +188,7 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical):
         if key is None:
             noise, gm_next, rw_next = jnp.zeros(6), gm, rw
         else:
-            noise, gm_next, rw_next = _noise_draw(errors, key, k, dt, gm, rw)
+            noise, gm_next, rw_next = errors.noise_step(key, k, dt, gm, rw)
         kin, pos_next = step_kinematics(motion, law, t, pos, dt)
         f_mat = jax.vmap(error_matrix)(kin)
         u = jax.vmap(sensor_forcing, in_axes=(None, 0, None, None))(errors, kin, noise[:3], noise[3:])
@@ -216,12 +199,11 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical):
         return (pos_next, rk4_step(rhs, x, dt)), gm_next, rw_next
 
     if key is None:
-        gm0 = jnp.zeros(6)
+        gm0, rw0 = jnp.zeros(6), jnp.zeros(6)
     else:
         key, key_init = jax.random.split(key)
-        sigma = jnp.concatenate([errors.gyro_bias_instability_rps, errors.accel_bias_instability_mps2])
-        gm0 = sigma * jax.random.normal(key_init, (6,))
-    carry0 = ((p0, x0 * mask), gm0, jnp.zeros(6))
+        gm0, rw0 = errors.noise_start(key_init)
+    carry0 = ((p0, x0 * mask), gm0, rw0)
     saved, _ = scan_saved(step, carry0, n_saves, save_every, lambda c: c[0])
     p, x = saved
     t = jnp.arange(n_saves + 1, dtype=float) * (save_every * dt)
@@ -301,18 +283,15 @@ def _noise_system(errors: ImuErrors, kin: Kinematics, mask):
     b = jnp.zeros((n, 6))
     b = b.at[states.ATT, :3].set(-kin.C_sn).at[states.VEL, 3:].set(kin.C_sn)
     b = b * mask[:, None]
-    tau = jnp.concatenate([jnp.full(3, errors.gyro_bias_tau_s), jnp.full(3, errors.accel_bias_tau_s)])
+    white, sigma, tau, rrw = errors.noise_parameters()
     a = jnp.zeros((n + 12, n + 12))
     a = a.at[:n, :n].set(error_matrix(kin) * mask[:, None])
     a = a.at[:n, n : n + 6].set(b).at[:n, n + 6 :].set(b)
     a = a.at[n : n + 6, n : n + 6].set(jnp.diag(-1.0 / tau))
-    white = jnp.concatenate([errors.gyro_arw_rad_per_sqrts, errors.accel_vrw_mps_per_sqrts]) ** 2
-    sigma = jnp.concatenate([errors.gyro_bias_instability_rps, errors.accel_bias_instability_mps2])
-    rrw = jnp.concatenate([errors.gyro_rrw_rps_per_sqrts, errors.accel_rrw_mps2_per_sqrts]) ** 2
     q = jnp.zeros((n + 12, n + 12))
-    q = q.at[:n, :n].set(b @ jnp.diag(white) @ b.T)
+    q = q.at[:n, :n].set(b @ jnp.diag(white**2) @ b.T)
     q = q.at[n : n + 6, n : n + 6].set(jnp.diag(2.0 * sigma**2 / tau))
-    q = q.at[n + 6 :, n + 6 :].set(jnp.diag(rrw))
+    q = q.at[n + 6 :, n + 6 :].set(jnp.diag(rrw**2))
     return a, q
 
 
@@ -320,7 +299,7 @@ def _noise_system(errors: ImuErrors, kin: Kinematics, mask):
 def _noise_covariance(law, errors, motion, dt, n_saves, save_every, vertical):
     mask = _vertical_mask(vertical)
     n = states.N_NAV
-    sigma = jnp.concatenate([errors.gyro_bias_instability_rps, errors.accel_bias_instability_mps2])
+    _, sigma, _, _ = errors.noise_parameters()
     p_cov0 = jnp.zeros((n + 12, n + 12)).at[n : n + 6, n : n + 6].set(jnp.diag(sigma**2))
 
     def step(k, y):

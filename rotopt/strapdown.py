@@ -30,7 +30,7 @@ from rotopt import earth
 from rotopt.imu import ImuErrors
 from rotopt.integrate import scan_saved, time_grid
 from rotopt.kinematics import kinematics, position_rate
-from rotopt.laws.base import AbstractRotationLaw, chain_dcm
+from rotopt.laws.base import AbstractRotationLaw, MisalignedGimbals, chain_dcm
 from rotopt.motion import AbstractMotion
 from rotopt.propagate import _check_inputs, _vertical_mask, position_error_enu_m
 from rotopt.rotations import (
@@ -48,9 +48,16 @@ _GAUSS_W = np.array([5.0, 8.0, 5.0]) / 18.0
 
 
 class GimbalErrors(eqx.Module):
-    """Encoder errors of the gimbal chain (they reach the body-axes attitude output only).
+    """Gimbal errors: axis non-orthogonality and encoder errors.
+
+    The axis tilts change the true chain (the IMU really turns about tilted axes, see
+    :class:`rotopt.laws.base.MisalignedGimbals`) while the body-axes output assumes the nominal
+    chain; encoder errors change only the angles that output is computed from. Neither enters
+    the navigation solution, which runs in the sensor frame.
 
     Attributes:
+        axis_tilt_rad: ``(n_axes, 2)`` tilts of each gimbal axis towards the next two basis
+            axes, rad.
         encoder_bias_rad: ``(n_axes,)`` constant encoder angle errors, rad.
         hysteresis_rad: ``(n_axes,)`` half-width of the encoder hysteresis, rad: the reading
             lags by this angle against the direction of motion (smoothed over 0.01 deg/s).
@@ -58,11 +65,15 @@ class GimbalErrors(eqx.Module):
             with (positive: the encoder lags the gyros), s.
     """
 
+    axis_tilt_rad: jax.Array
     encoder_bias_rad: jax.Array
     hysteresis_rad: jax.Array
     time_offset_s: jax.Array
 
-    def __init__(self, n_axes: int, encoder_bias_rad=0.0, hysteresis_rad=0.0, time_offset_s=0.0):
+    def __init__(
+        self, n_axes: int, encoder_bias_rad=0.0, hysteresis_rad=0.0, time_offset_s=0.0, axis_tilt_rad=0.0
+    ):
+        self.axis_tilt_rad = jnp.broadcast_to(jnp.asarray(axis_tilt_rad, dtype=float), (n_axes, 2))
         self.encoder_bias_rad = jnp.broadcast_to(jnp.asarray(encoder_bias_rad, dtype=float), (n_axes,))
         self.hysteresis_rad = jnp.broadcast_to(jnp.asarray(hysteresis_rad, dtype=float), (n_axes,))
         self.time_offset_s = jnp.asarray(time_offset_s, dtype=float)
@@ -96,8 +107,9 @@ class SimulationResult(eqx.Module):
         return jnp.hypot(self.position_error_m[..., 0], self.position_error_m[..., 1])
 
 
-def _increments(motion, law, errors, t0, dt, pos0, noise):
-    """Angle and velocity increments of one IMU interval, and the true position at its end."""
+def _sample(motion, law, errors, t0, dt, pos0, noise):
+    """One IMU interval: ideal and corrupted ``(dtheta_rad, dvel_mps)``, and the true position
+    at its end."""
     frac = jnp.asarray(_GAUSS_X)
     w = jnp.asarray(_GAUSS_W) * dt
     rate0 = position_rate(pos0[0], pos0[2], motion.velocity_enu_mps(t0))
@@ -111,10 +123,82 @@ def _increments(motion, law, errors, t0, dt, pos0, noise):
         return dw, df
 
     dw, df = jax.vmap(errs)(kin)
-    dtheta = w @ (kin.omega_s_rps + dw) + noise[:3] * dt
-    dvel = w @ (kin.f_s_mps2 + df) + noise[3:] * dt
+    ideal = (w @ kin.omega_s_rps, w @ kin.f_s_mps2)
+    corrupted = (ideal[0] + w @ dw + noise[:3] * dt, ideal[1] + w @ df + noise[3:] * dt)
     rates = jax.vmap(position_rate)(node_pos[:, 0], node_pos[:, 2], kin.v_n_mps)
-    return dtheta, dvel, pos0 + w @ rates
+    return ideal, corrupted, pos0 + w @ rates
+
+
+class ImuReadings(eqx.Module):
+    """Truth and IMU readings at the IMU rate (``N`` samples; keep horizons short: 8 floats per
+    sample and quantity).
+
+    Attributes:
+        t_s: ``(N,)`` end time of each sample interval, s.
+        true_lat_lon_h: ``(N, 3)`` true position at ``t_s`` (rad, rad, m).
+        true_v_n_mps: ``(N, 3)`` true ENU velocity at ``t_s``.
+        C_bn, C_sb: ``(N, 3, 3)`` true body attitude and true gimbal DCM at ``t_s``.
+        ideal_dtheta_rad, ideal_dvel_mps: ``(N, 3)`` error-free increments, sensor frame.
+        dtheta_rad, dvel_mps: ``(N, 3)`` increments corrupted by the IMU errors.
+    """
+
+    t_s: jax.Array
+    true_lat_lon_h: jax.Array
+    true_v_n_mps: jax.Array
+    C_bn: jax.Array
+    C_sb: jax.Array
+    ideal_dtheta_rad: jax.Array
+    ideal_dvel_mps: jax.Array
+    dtheta_rad: jax.Array
+    dvel_mps: jax.Array
+
+
+def imu_readings(
+    law: AbstractRotationLaw,
+    errors: ImuErrors,
+    motion: AbstractMotion,
+    *,
+    duration_s: float,
+    imu_rate_hz: float = 100.0,
+    key=None,
+) -> ImuReadings:
+    """The truth generator and the corrupted IMU readings it feeds :func:`simulate`."""
+    _check_inputs(law, errors, motion)
+    dt = _imu_dt(imu_rate_hz)
+    n, _ = time_grid(duration_s, dt)
+    return _readings(law, errors, motion, key, dt, n)
+
+
+@eqx.filter_jit
+def _readings(law, errors, motion, key, dt, n):
+    gm0, rw0 = (jnp.zeros(6), jnp.zeros(6)) if key is None else errors.noise_start(jax.random.split(key)[1])
+    key = None if key is None else jax.random.split(key)[0]
+
+    def step(carry, k):
+        pos, gm, rw = carry
+        noise, gm, rw = (jnp.zeros(6), gm, rw) if key is None else errors.noise_step(key, k, dt, gm, rw)
+        ideal, corrupted, pos_end = _sample(motion, law, errors, k.astype(float) * dt, dt, pos, noise)
+        return (pos_end, gm, rw), (pos_end, ideal, corrupted)
+
+    _, (pos, ideal, corrupted) = jax.lax.scan(step, (motion.initial_position, gm0, rw0), jnp.arange(n))
+    t = (jnp.arange(n, dtype=float) + 1.0) * dt
+    return ImuReadings(
+        t_s=t,
+        true_lat_lon_h=pos,
+        true_v_n_mps=jax.vmap(motion.velocity_enu_mps)(t),
+        C_bn=jax.vmap(motion.attitude_cbn)(t),
+        C_sb=jax.vmap(lambda tt: law(tt).C_sb)(t),
+        ideal_dtheta_rad=ideal[0],
+        ideal_dvel_mps=ideal[1],
+        dtheta_rad=corrupted[0],
+        dvel_mps=corrupted[1],
+    )
+
+
+def _imu_dt(imu_rate_hz):
+    if not (isinstance(imu_rate_hz, int | float) and 1.0 <= float(imu_rate_hz) <= 10000.0):
+        raise ValueError(f"imu_rate_hz: must be a number of Hz in [1, 10000], got {imu_rate_hz!r}")
+    return 1.0 / float(imu_rate_hz)
 
 
 def _nav_rates(pos, v):
@@ -181,50 +265,43 @@ def _encoder_cbs(law, gimbal, t):
 def _simulate(law, errors, motion, gimbal, key, dt, n_saves, save_every, vertical):
     _vertical_mask(vertical)
     big_t = 2.0 * dt
+    true_law = MisalignedGimbals(law, gimbal.axis_tilt_rad)
     p0 = motion.initial_position
-    c_sn0 = motion.attitude_cbn(jnp.asarray(0.0)) @ law(jnp.asarray(0.0)).C_sb
+    c_sn0 = motion.attitude_cbn(jnp.asarray(0.0)) @ true_law(jnp.asarray(0.0)).C_sb
     q0 = dcm_to_quat(c_sn0)
     v0 = motion.velocity_enu_mps(jnp.asarray(0.0))
-    white = jnp.concatenate([errors.gyro_arw_rad_per_sqrts, errors.accel_vrw_mps_per_sqrts])
-    sigma = jnp.concatenate([errors.gyro_bias_instability_rps, errors.accel_bias_instability_mps2])
-    tau = jnp.concatenate([jnp.full(3, errors.gyro_bias_tau_s), jnp.full(3, errors.accel_bias_tau_s)])
-    rrw = jnp.concatenate([errors.gyro_rrw_rps_per_sqrts, errors.accel_rrw_mps2_per_sqrts])
     if key is None:
-        gm0 = jnp.zeros(6)
+        gm0, rw0 = jnp.zeros(6), jnp.zeros(6)
     else:
         key, key_init = jax.random.split(key)
-        gm0 = sigma * jax.random.normal(key_init, (6,))
+        gm0, rw0 = errors.noise_start(key_init)
 
     def noise_for(k, gm, rw):
-        if key is None:
-            return jnp.zeros(6), gm, rw
-        xi = jax.random.normal(jax.random.fold_in(key, k), (3, 6))
-        a = jnp.exp(-dt / tau)
-        held = white / jnp.sqrt(dt) * xi[0] + gm + rw
-        return held, a * gm + sigma * jnp.sqrt(1.0 - a**2) * xi[1], rw + rrw * jnp.sqrt(dt) * xi[2]
+        return (jnp.zeros(6), gm, rw) if key is None else errors.noise_step(key, k, dt, gm, rw)
 
     def step(k, carry):
         (q, v, pos), p_true, gm, rw = carry
         t0 = k.astype(float) * big_t
         n1, gm, rw = noise_for(2 * k, gm, rw)
-        th1, dv1, p_mid = _increments(motion, law, errors, t0, dt, p_true, n1)
+        _, inc1, p_mid = _sample(motion, true_law, errors, t0, dt, p_true, n1)
         n2, gm, rw = noise_for(2 * k + 1, gm, rw)
-        th2, dv2, p_end = _increments(motion, law, errors, t0 + dt, dt, p_mid, n2)
-        nav = mechanize(q, v, pos, (th1, dv1), (th2, dv2), big_t, vertical, p_end[2],
-                        motion.velocity_enu_mps(t0 + big_t)[2])  # fmt: skip
+        _, inc2, p_end = _sample(motion, true_law, errors, t0 + dt, dt, p_mid, n2)
+        nav = mechanize(
+            q, v, pos, inc1, inc2, big_t, vertical, p_end[2], motion.velocity_enu_mps(t0 + big_t)[2]
+        )
         return nav, p_end, gm, rw
 
     def save(carry):
         (q, v, pos), p_true, _, _ = carry
         return q, v, pos, p_true
 
-    carry0 = ((q0, v0, p0), p0, gm0, jnp.zeros(6))
+    carry0 = ((q0, v0, p0), p0, gm0, rw0)
     (q, v, pos, p_true), _ = scan_saved(step, carry0, n_saves, save_every, save)
     t = jnp.arange(n_saves + 1, dtype=float) * (save_every * big_t)
 
     def errors_at(tt, qq, vv, pp, pt):
         c_bn = motion.attitude_cbn(tt)
-        c_sn_true = c_bn @ law(tt).C_sb
+        c_sn_true = c_bn @ true_law(tt).C_sb
         c_sn = quat_to_dcm(qq)
         phi = -log_so3(c_sn @ c_sn_true.T)
         c_bn_out = c_sn @ _encoder_cbs(law, gimbal, tt).T
@@ -270,9 +347,7 @@ def simulate(
         key: ``jax.random`` key for one realization of the noise terms.
     """
     _check_inputs(law, errors, motion)
-    if not (isinstance(imu_rate_hz, int | float) and 1.0 <= float(imu_rate_hz) <= 10000.0):
-        raise ValueError(f"imu_rate_hz: must be a number of Hz in [1, 10000], got {imu_rate_hz!r}")
-    dt = 1.0 / float(imu_rate_hz)
+    dt = _imu_dt(imu_rate_hz)
     n_saves, save_every = time_grid(duration_s, 2.0 * dt, save_dt_s)
     _vertical_mask(vertical)
     if gimbal_errors is None:

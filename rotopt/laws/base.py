@@ -17,8 +17,9 @@ import abc
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from rotopt.rotations import axis_index, rot_axis
+from rotopt.rotations import axis_index, exp_so3
 
 AXES = ("x", "y", "z")
 
@@ -39,23 +40,33 @@ class GimbalState(eqx.Module):
     omegadot_bs_s_rps2: jax.Array
 
 
-def chain_dcm(axes: tuple[str, ...], angles_rad):
-    """``C_s^b`` of a gimbal chain ``axes`` (outermost first) at ``angles_rad``."""
+def axis_vectors(axes: tuple[str, ...]):
+    """Unit vectors ``(n_axes, 3)`` of gimbal axes named ``'x'``, ``'y'``, ``'z'``."""
+    return jnp.asarray(np.eye(3)[[axis_index(a) for a in axes]].reshape(len(axes), 3))
+
+
+def chain_dcm(axes, angles_rad):
+    """``C_s^b`` of a gimbal chain (outermost first) at ``angles_rad``.
+
+    ``axes`` are names (``("x", "z")``) or unit axis vectors ``(n_axes, 3)``, each expressed in
+    the frame of the gimbal that carries it (body frame for the outermost).
+    """
+    vecs = axis_vectors(axes) if isinstance(axes, tuple) else axes
     c = jnp.eye(3)
-    for k, axis in enumerate(axes):
-        c = c @ rot_axis(axis, angles_rad[k])
+    for k in range(vecs.shape[0]):
+        c = c @ exp_so3(vecs[k] * angles_rad[k])
     return c
 
 
-def chain_rate_s(axes: tuple[str, ...], angles_rad, rates_rps):
+def chain_rate_s(axes, angles_rad, rates_rps):
     """Gimbal rate ``omega_bs^s`` of a chain from its angles and angle rates, rad/s."""
+    vecs = axis_vectors(axes) if isinstance(axes, tuple) else axes
     omega = jnp.zeros(3)
     # Walk from the innermost gimbal outwards, carrying the DCM from that gimbal to s.
     c_to_s = jnp.eye(3)
-    for k in reversed(range(len(axes))):
-        e = jnp.zeros(3).at[axis_index(axes[k])].set(1.0)
-        omega = omega + c_to_s @ e * rates_rps[k]
-        c_to_s = c_to_s @ rot_axis(axes[k], angles_rad[k]).T
+    for k in reversed(range(vecs.shape[0])):
+        omega = omega + c_to_s @ vecs[k] * rates_rps[k]
+        c_to_s = c_to_s @ exp_so3(vecs[k] * angles_rad[k]).T
     return omega
 
 
@@ -76,9 +87,13 @@ class AbstractRotationLaw(eqx.Module):
         """Length of one full rotation cycle, s (``inf`` for laws without one)."""
         return jnp.inf
 
+    def axis_vectors(self):
+        """Unit vectors ``(n_axes, 3)`` of the gimbal axes (nominal: basis axes)."""
+        return axis_vectors(self.axes)
+
     def _rate(self, t):
         theta, theta_dot = jax.jvp(self.angles_rad, (t,), (jnp.ones_like(t),))
-        return chain_rate_s(self.axes, theta, theta_dot)
+        return chain_rate_s(self.axis_vectors(), theta, theta_dot)
 
     def __call__(self, t) -> GimbalState:
         t = jnp.asarray(t, dtype=float)
@@ -87,7 +102,7 @@ class AbstractRotationLaw(eqx.Module):
             zero = jnp.zeros(3)
             return GimbalState(theta, jnp.eye(3), zero, zero)
         omega, omega_dot = jax.jvp(self._rate, (t,), (jnp.ones_like(t),))
-        return GimbalState(theta, chain_dcm(self.axes, theta), omega, omega_dot)
+        return GimbalState(theta, chain_dcm(self.axis_vectors(), theta), omega, omega_dot)
 
 
 def check_axes(axes: tuple[str, ...]) -> tuple[str, ...]:
@@ -102,3 +117,36 @@ def check_axes(axes: tuple[str, ...]) -> tuple[str, ...]:
         if a == b:
             raise ValueError(f"axes: consecutive gimbal axes must differ, got {axes!r}")
     return axes
+
+
+class MisalignedGimbals(AbstractRotationLaw):
+    """A law run on a real gimbal whose axes are tilted from their nominal directions.
+
+    Axis ``k`` becomes ``normalize(e_k + tilt[k, 0] e_{k+1} + tilt[k, 1] e_{k+2})`` (indices of
+    the basis axes cyclic), so the two tilts are small rotations of the axis towards the other
+    two basis axes, rad. The gimbal angles are the nominal law's; only the chain changes.
+    """
+
+    law: AbstractRotationLaw
+    axis_tilt_rad: jax.Array  # (n_axes, 2)
+
+    @property
+    def axes(self):
+        return self.law.axes
+
+    def angles_rad(self, t):
+        return self.law.angles_rad(t)
+
+    @property
+    def period_s(self):
+        return self.law.period_s
+
+    def axis_vectors(self):
+        idx = np.array([axis_index(a) for a in self.axes], dtype=int).reshape(-1)
+        eye = jnp.asarray(np.eye(3))
+        tilted = (
+            eye[idx]
+            + self.axis_tilt_rad[:, :1] * eye[(idx + 1) % 3]
+            + self.axis_tilt_rad[:, 1:] * eye[(idx + 2) % 3]
+        )
+        return tilted / jnp.linalg.norm(tilted, axis=1, keepdims=True)
