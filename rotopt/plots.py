@@ -1,7 +1,8 @@
-"""Figures of law comparisons (matplotlib, Agg canvas: no display needed, no global state).
+"""Figures of law comparisons and single runs (matplotlib, Agg canvas: no display needed, no
+global state).
 
-Functions take the per-law records of :mod:`rotopt.cli` (plain lists and dicts) and write a
-PNG atomically.
+Functions take plain lists, arrays and dicts (the per-law records and series of
+:mod:`rotopt.cli`) and write a PNG atomically.
 """
 
 from collections.abc import Mapping, Sequence
@@ -11,7 +12,7 @@ from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from rotopt.report import atomic_path, term_label
+from rotopt.report import NMI_M, atomic_path, term_label
 
 _DPI = 130
 
@@ -100,4 +101,107 @@ def term_budget(records: Sequence[Mapping], path, title: str, min_share: float =
     ax.set_ylabel("rotation law")
     ax.set_title(title)
     ax.legend(loc="center left", bbox_to_anchor=(1.12, 0.5), fontsize=8, title="error term")
+    _save(fig, path)
+
+
+def simulation_errors(series: Mapping, path, title: str) -> None:
+    """Error histories of one run: horizontal position error (m, with nmi on the right; East
+    and North thin), velocity error (m/s) and attitude error (arcsec), ENU components, vs hours.
+
+    ``series`` holds ``t_s`` ``(N,)``, ``position_error_m``, ``velocity_error_mps`` and
+    ``attitude_error_arcsec`` ``(N, 3)`` (ENU) and ``horizontal_error_m`` ``(N,)``. A component
+    that is zero throughout (the held vertical channel) is left out.
+    """
+    t_h = np.asarray(series["t_s"]) / 3600.0
+    fig = Figure(figsize=(10.0, 9.0), layout="constrained")
+    ax_pos, ax_vel, ax_att = fig.subplots(3, 1, sharex=True)
+    pos = np.asarray(series["position_error_m"])
+    ax_pos.plot(t_h, np.asarray(series["horizontal_error_m"]), color="k", lw=1.8, label="horizontal")
+    for i, (name, color) in enumerate(zip(("East", "North"), _colors(2))):
+        ax_pos.plot(t_h, pos[:, i], color=color, lw=0.9, label=name)
+    ax_pos.set_ylabel("position error, m")
+    ax_pos.secondary_yaxis("right", functions=(lambda m: m / NMI_M, lambda nmi: nmi * NMI_M)).set_ylabel(
+        "nmi"
+    )
+    panels = (
+        (ax_vel, np.asarray(series["velocity_error_mps"]), "velocity error, m/s"),
+        (ax_att, np.asarray(series["attitude_error_arcsec"]), "attitude error (phi angle), arcsec"),
+    )
+    for ax, values, label in panels:
+        for i, (name, color) in enumerate(zip(("East", "North", "Up"), _colors(3))):
+            if np.any(values[:, i] != 0.0):
+                ax.plot(t_h, values[:, i], color=color, lw=1.1, label=name)
+        ax.set_ylabel(label)
+    ax_att.set_xlabel("time, h")
+    ax_att.set_xlim(0.0, float(t_h[-1]))
+    for ax in (ax_pos, ax_vel, ax_att):
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(True, alpha=0.4)
+        ax.legend(loc="upper left", fontsize=8, ncols=3)
+    fig.suptitle(title)
+    _save(fig, path)
+
+
+_BODY_AXES = ("body x (right)", "body y (forward)", "body z (up)")
+
+
+def projected_errors(series: Mapping, path, title: str, integrated: bool = False) -> None:
+    """Sensor errors projected to body axes, ``C_s^b dw^s`` and ``C_s^b df^s``, per law (the
+    review's Fig. 3), or with ``integrated=True`` their running time integrals (its Fig. 4b).
+
+    ``series`` holds ``t_s`` ``(N,)`` and ``laws``: law name -> ``{"gyro_dph": (N, 3),
+    "accel_mps2": (N, 3)}`` (body axes; deg/h and m/s^2). Integrals are by the trapezoidal
+    rule, shown in deg and m/s. Two rows (gyro, accelerometer), one column per body axis.
+    """
+    t_s = np.asarray(series["t_s"], dtype=float)
+    fig = Figure(figsize=(13.0, 7.0), layout="constrained")
+    axes = fig.subplots(2, 3, sharex=True)
+    rows = (("gyro_dph", 1.0 / 3600.0, "gyro error", "deg/h", "deg"),
+            ("accel_mps2", 1.0, "accelerometer error", "m/s²", "m/s"))  # fmt: skip
+    laws_ = series["laws"]
+    for row, (key, to_int, what, unit, int_unit) in enumerate(rows):
+        for col in range(3):
+            ax = axes[row, col]
+            for (name, data), color in zip(laws_.items(), _colors(len(laws_))):
+                y = np.asarray(data[key], dtype=float)[:, col]
+                if integrated:
+                    dt = np.diff(t_s)
+                    y = np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * dt)]) * to_int
+                ax.plot(t_s / 60.0, y, color=color, lw=1.0, label=name)
+            ax.axhline(0.0, color="0.6", lw=0.6)
+            ax.grid(True, alpha=0.4)
+            label = f"∫ {what} dt, {int_unit}" if integrated else f"{what}, {unit}"
+            ax.set_ylabel(label)
+            ax.set_title(f"{'gyro' if row == 0 else 'accel'}, {_BODY_AXES[col]}", fontsize=10)
+            if row == 1:
+                ax.set_xlabel("time, min")
+    axes[0, 0].set_xlim(0.0, float(t_s[-1]) / 60.0)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=9, title="law")
+    fig.suptitle(title)
+    _save(fig, path)
+
+
+def heading_error(records: Sequence[Mapping], path, title: str) -> None:
+    """Heading error (``+phi_U`` of the sampled realization, arcsec) vs hours, one panel per law
+    (each law on its own scale, so the oscillation at the rotation frequency shows).
+
+    Records without ``sample_heading_error_rad`` are left out; nothing is written if none has it.
+    """
+    records = [r for r in records if "sample_heading_error_rad" in r]
+    if not records:
+        return
+    fig = Figure(figsize=(10.0, 1.0 + 1.9 * len(records)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(records), 1, sharex=True, squeeze=False)[:, 0])
+    for ax, r, color in zip(axes, records, _colors(len(records))):
+        t_h = np.asarray(r["t_s"], dtype=float) / 3600.0
+        psi = np.asarray(r["sample_heading_error_rad"], dtype=float) * (180.0 / np.pi * 3600.0)
+        ax.plot(t_h, psi, color=color, lw=1.0, label=r["law"])
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(True, alpha=0.4)
+        ax.set_ylabel("heading error,\narcsec")
+        ax.legend(loc="upper left", fontsize=8)
+    axes[-1].set_xlabel("time, h")
+    axes[-1].set_xlim(0.0, float(np.asarray(records[0]["t_s"])[-1]) / 3600.0)
+    fig.suptitle(title)
     _save(fig, path)

@@ -13,6 +13,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 NMI_M = 1852.0  # one international nautical mile, m
+HEADING_WINDOW_S = 7200.0  # heading oscillation: over the last 2 h of the sampled run
+_ARCSEC_PER_RAD = 180.0 / math.pi * 3600.0
 _UNIT_SUFFIX = re.compile(r"_(rps_per_mps2|rps|mps2|rad|s|m)$")
 
 
@@ -59,13 +61,34 @@ def term_label(field: str) -> str:
     return _UNIT_SUFFIX.sub("", field)
 
 
+def heading_oscillation_arcsec(t_s, heading_error_rad, window_s: float = HEADING_WINDOW_S):
+    """Peak-to-peak heading oscillation, arcsec: over the last ``window_s`` (2 h) of the series
+    (all of it if shorter), the peak-to-peak of the heading error about its least-squares
+    straight line, so a steady drift does not count, only the oscillation about it.
+
+    ``None`` with fewer than three samples in the window.
+    """
+    t = [float(x) for x in t_s]
+    y = [float(x) * _ARCSEC_PER_RAD for x in heading_error_rad]
+    keep = [i for i, ti in enumerate(t) if ti >= t[-1] - window_s - 1e-9]
+    if len(keep) < 3:
+        return None
+    tw, yw = [t[i] for i in keep], [y[i] for i in keep]
+    tm, ym = sum(tw) / len(tw), sum(yw) / len(yw)
+    sxx = sum((ti - tm) ** 2 for ti in tw)
+    slope = sum((ti - tm) * (yi - ym) for ti, yi in zip(tw, yw)) / sxx
+    resid = [yi - ym - slope * (ti - tm) for ti, yi in zip(tw, yw)]
+    return max(resid) - min(resid)
+
+
 def summarize(records: Sequence[Mapping], hours: float, baseline: str = "none") -> list[dict]:
     """Summary rows of per-law records (see :mod:`rotopt.cli`), in the records' order.
 
     Each record needs ``law``, ``description``, ``horizontal_rms_m`` (series),
     ``sample_horizontal_error_m`` (series) and ``term_final_rms_m`` (field -> m).
     ``improvement_over_none`` is the baseline's final RMS over the law's (``None`` without a
-    baseline record).
+    baseline record). ``heading_oscillation_arcsec`` is :func:`heading_oscillation_arcsec` of
+    the record's ``sample_heading_error_rad`` (``None`` without one).
     """
     base = next((r for r in records if r["law"] == baseline), None)
     base_rms = base["horizontal_rms_m"][-1] if base is not None else None
@@ -83,6 +106,11 @@ def summarize(records: Sequence[Mapping], hours: float, baseline: str = "none") 
                 "improvement_over_none": None if base_rms is None else float(base_rms) / rms,
                 "sample_final_error_m": float(r["sample_horizontal_error_m"][-1]),
                 "top_terms": [{"term": k, "rms_m": float(v)} for k, v in terms[:3]],
+                "heading_oscillation_arcsec": (
+                    heading_oscillation_arcsec(r["t_s"], r["sample_heading_error_rad"])
+                    if "sample_heading_error_rad" in r
+                    else None
+                ),
             }
         )
     return rows
@@ -102,8 +130,9 @@ def markdown_table(rows: Sequence[Mapping], hours: float) -> str:
     """The summary rows as a GitHub-flavoured markdown table."""
     h = f"{hours:g}"
     lines = [
-        f"| law | RMS at {h} h, m | RMS, nmi | nmi/h | vs none | sample at {h} h, m | top terms (RMS, m) |",
-        "|---|--:|--:|--:|--:|--:|---|",
+        f"| law | RMS at {h} h, m | RMS, nmi | nmi/h | vs none | sample at {h} h, m "
+        "| heading osc., arcsec p-p | top terms (RMS, m) |",
+        "|---|--:|--:|--:|--:|--:|--:|---|",
     ]
     for r in rows:
         imp = r["improvement_over_none"]
@@ -111,6 +140,6 @@ def markdown_table(rows: Sequence[Mapping], hours: float) -> str:
         lines.append(
             f"| {r['law']} | {_fmt(r['final_rms_m'])} | {_fmt(r['final_rms_nmi'])} | "
             f"{_fmt(r['rms_nmi_per_h'])} | {'-' if imp is None else _fmt(imp) + 'x'} | "
-            f"{_fmt(r['sample_final_error_m'])} | {top} |"
+            f"{_fmt(r['sample_final_error_m'])} | {_fmt(r.get('heading_oscillation_arcsec'))} | {top} |"
         )
     return "\n".join(lines) + "\n"

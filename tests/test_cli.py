@@ -12,6 +12,7 @@ from rotopt import cli, report
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["--hours", "0.5", "--dt-s", "2"]
 ROW_KEYS = {
+    "heading_oscillation_arcsec",
     "law",
     "description",
     "final_rms_m",
