@@ -30,20 +30,20 @@ ERRORS = rotopt.ImuErrors.from_datasheet(
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("name", "field", "h"),
+    ("name", "field", "h", "hours"),
     [
-        ("1axis-4pos", "dwell_s", 1e-6),
-        ("1axis-reversal", "ramp_s", 1e-7),
-        ("2axis-8pos", "flip_rate_rps", 1e-9),
+        ("1axis-4pos", "dwell_s", 1e-6, 24.0),
+        ("1axis-reversal", "ramp_s", 1e-7, 6.0),
+        ("2axis-8pos", "flip_rate_rps", 1e-9, 6.0),
     ],
 )
-def test_gradient_wrt_law_parameter_matches_finite_differences(name, field, h):
+def test_gradient_wrt_law_parameter_matches_finite_differences(name, field, h, hours):
     """AD differentiates the discretized run exactly, so the finite-difference step must be far
     below the scale (dt / number of flips) on which flip timing moves across the time grid."""
     law = laws.get(name)
 
     def loss(p):
-        return _final_sq_error(eqx.tree_at(lambda lw: getattr(lw, field), law, p), ERRORS)
+        return _final_sq_error(eqx.tree_at(lambda lw: getattr(lw, field), law, p), ERRORS, hours=hours)
 
     p0 = getattr(law, field)
     grad = jax.grad(loss)(p0)

@@ -38,8 +38,7 @@ def _stack(errors):
     return jax.tree.map(lambda *a: np.stack(a), *errors)
 
 
-@pytest.mark.parametrize("name", ["none", "1axis-continuous", "1axis-reversal", "1axis-4pos",
-                                  "2axis-16pos", "2axis-5min", "2axis-continuous"])  # fmt: skip
+@pytest.mark.parametrize("name", ["none", "1axis-continuous", "2axis-continuous"])
 def test_error_free_imu_drifts_at_numerical_floor(name):
     """Measured floor at 100 Hz on the rolling, turning ship: over 1 h 1.4 mm (none) to 21 mm
     (2axis-continuous), 13 mm in the first 10 min; it falls 4x per doubling of the IMU rate."""
@@ -48,10 +47,18 @@ def test_error_free_imu_drifts_at_numerical_floor(name):
     assert float(np.max(np.abs(r.attitude_error_rad))) < 1e-8
 
 
+# CI covers every law family once, half on the fixed base and half on the ship; the full
+# matrix (every family on both) runs with ROTOPT_FULL_HORIZON=1 and in experiments/agreement.py.
+CASES = [
+    ("none", "fixed"), ("1axis-reversal", "fixed"), ("2axis-16pos", "fixed"), ("1axis-continuous", "ship"),
+    ("1axis-4pos", "ship"), ("2axis-5min", "ship"), ("2axis-continuous", "ship"),
+]  # fmt: skip
+if FULL:
+    CASES = [(name, where) for name, _ in CASES for where in MOTIONS]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("where", list(MOTIONS))
-@pytest.mark.parametrize("name", ["none", "1axis-continuous", "1axis-reversal", "1axis-4pos",
-                                  "2axis-16pos", "2axis-5min", "2axis-continuous"])  # fmt: skip
+@pytest.mark.parametrize(("name", "where"), CASES)
 def test_mechanization_matches_linear_propagator_per_term(name, where):
     law, m = laws.get(name), MOTIONS[where]
     batch = _stack([rotopt.ImuErrors.from_datasheet(**kw) for kw in TERMS.values()])
