@@ -16,3 +16,22 @@ def _free_compiled_programs():
     hundreds of large executables alive (and once crashed XLA's compiler in CI)."""
     yield
     jax.clear_caches()
+
+
+@pytest.fixture
+def expect_cli_error(capsys):
+    """``expect_cli_error(argv, fragment)``: the CLI exits 2 with one line naming ``fragment``."""
+
+    def check(argv, fragment):
+        from rotopt import cli
+
+        with pytest.raises(SystemExit) as exc:
+            cli.main(argv)
+        assert exc.value.code == 2
+        captured = capsys.readouterr()
+        err = captured.err.strip()
+        assert "\n" not in err, err
+        assert err.startswith("rotopt: error: ") and fragment in err, err
+        assert "Traceback" not in captured.err and captured.out == ""
+
+    return check

@@ -127,15 +127,8 @@ def test_compare_recomputes_when_fresh_or_settings_change(tmp_path, monkeypatch,
         ([], "command"),
     ],
 )
-def test_bad_input_exits_2_with_one_line(argv, fragment, tmp_path, capsys):
-    with pytest.raises(SystemExit) as exc:
-        cli.main([*argv, "--out", str(tmp_path)] if argv and argv[0] == "compare" else argv)
-    assert exc.value.code == 2
-    captured = capsys.readouterr()
-    err = captured.err.strip()
-    assert "\n" not in err, err
-    assert err.startswith("rotopt: error: ") and fragment in err, err
-    assert "Traceback" not in captured.err and captured.out == ""
+def test_bad_input_exits_2_with_one_line(argv, fragment, tmp_path, expect_cli_error):
+    expect_cli_error([*argv, "--out", str(tmp_path)] if argv and argv[0] == "compare" else argv, fragment)
     assert not (tmp_path / "summary.json").exists()
 
 

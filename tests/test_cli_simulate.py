@@ -166,18 +166,11 @@ TOML_BAD = {
         *[(["--imu-file", f"@{name}"], fragment) for name, (_, fragment) in TOML_BAD.items()],
     ],
 )
-def test_bad_input_exits_2_with_one_line(argv, fragment, tmp_path, capsys):
+def test_bad_input_exits_2_with_one_line(argv, fragment, tmp_path, expect_cli_error):
     argv = list(argv)
     if argv[-1].startswith("@"):  # a TOML case: write the file
         path = tmp_path / "imu.toml"
         path.write_text(TOML_BAD[argv[-1][1:]][0])
         argv[-1] = str(path)
-    with pytest.raises(SystemExit) as exc:
-        cli.main(["simulate", *HOURS, *argv, "--out", str(tmp_path / "out")])
-    assert exc.value.code == 2
-    captured = capsys.readouterr()
-    err = captured.err.strip()
-    assert "\n" not in err, err
-    assert err.startswith("rotopt: error: ") and fragment in err, err
-    assert "Traceback" not in captured.err and captured.out == ""
+    expect_cli_error(["simulate", *HOURS, *argv, "--out", str(tmp_path / "out")], fragment)
     assert not (tmp_path / "out").exists()
