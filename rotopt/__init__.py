@@ -8,7 +8,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from rotopt import earth, imu, laws, motion, rotations  # noqa: E402
+from rotopt import earth, imu, laws, motion, rotations, strapdown  # noqa: E402
 from rotopt.imu import ImuErrors, ImuPrior  # noqa: E402
 from rotopt.propagate import PropagationResult, covariance, propagate  # noqa: E402
 
@@ -23,5 +23,6 @@ __all__ = [
     "motion",
     "propagate",
     "rotations",
+    "strapdown",
 ]
 __version__ = "0.1.0"
