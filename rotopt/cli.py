@@ -283,8 +283,7 @@ def _projected_sensor_errors(lat_deg: float, dt_s: float = 1.0) -> dict:
 
         def body(tt, law=law):
             k = kinematics(base, law, tt, lat, h)
-            dw = errors.gyro_error_s(k.omega_s_rps, k.omegadot_s_rps2, k.f_s_mps2)
-            df = errors.accel_error_s(k.f_s_mps2, k.fdot_s_mps3, k.omega_s_rps, k.omegadot_s_rps2)
+            dw, df = errors.errors_at_s(k)
             return k.C_sb @ dw, k.C_sb @ df
 
         dw_b, df_b = jax.jit(jax.vmap(body))(jax.numpy.asarray(t))

@@ -267,6 +267,14 @@ class ImuErrors(eqx.Module):
             + self.gyro_gsens_rps_per_mps2 @ f_s
         )
 
+    def errors_at_s(self, kin):
+        """Deterministic ``(gyro rad/s, accelerometer m/s^2)`` errors in sensor axes for the true
+        kinematics ``kin`` (a :class:`rotopt.kinematics.Kinematics`); housing and rhumb drift,
+        which are not sensor-frame terms, are left to the caller."""
+        dw = self.gyro_error_s(kin.omega_s_rps, kin.omegadot_s_rps2, kin.f_s_mps2)
+        df = self.accel_error_s(kin.f_s_mps2, kin.fdot_s_mps3, kin.omega_s_rps, kin.omegadot_s_rps2)
+        return dw, df
+
     def accel_error_s(self, f_s, fdot_s, omega_s, omegadot_s):
         """Deterministic accelerometer error, m/s^2, including the size effect."""
         r = self.accel_lever_m

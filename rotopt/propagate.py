@@ -93,11 +93,8 @@ def sensor_forcing(errors: ImuErrors, kin: Kinematics, gyro_extra_s=0.0, accel_e
 
     ``gyro_extra_s`` / ``accel_extra_s`` add sensor-frame errors (noise realizations).
     """
-    dw_s = errors.gyro_error_s(kin.omega_s_rps, kin.omegadot_s_rps2, kin.f_s_mps2) + gyro_extra_s
-    df_s = (
-        errors.accel_error_s(kin.f_s_mps2, kin.fdot_s_mps3, kin.omega_s_rps, kin.omegadot_s_rps2)
-        + accel_extra_s
-    )
+    dw_s, df_s = errors.errors_at_s(kin)
+    dw_s, df_s = dw_s + gyro_extra_s, df_s + accel_extra_s
     dw_n = kin.C_sn @ dw_s + kin.C_bn @ errors.housing_drift_rps + errors.rhumb_drift_rps
     return jnp.concatenate([-dw_n, kin.C_sn @ df_s, jnp.zeros(3)])
 

@@ -117,10 +117,8 @@ def _sample(motion, law, errors, t0, dt, pos0, noise):
     kin = jax.vmap(lambda tt, p: kinematics(motion, law, tt, p[0], p[2]))(t0 + frac * dt, node_pos)
 
     def errs(k):
-        dw = errors.gyro_error_s(k.omega_s_rps, k.omegadot_s_rps2, k.f_s_mps2)
-        dw = dw + k.C_sb.T @ errors.housing_drift_rps + k.C_sn.T @ errors.rhumb_drift_rps
-        df = errors.accel_error_s(k.f_s_mps2, k.fdot_s_mps3, k.omega_s_rps, k.omegadot_s_rps2)
-        return dw, df
+        dw, df = errors.errors_at_s(k)
+        return dw + k.C_sb.T @ errors.housing_drift_rps + k.C_sn.T @ errors.rhumb_drift_rps, df
 
     dw, df = jax.vmap(errs)(kin)
     ideal = (w @ kin.omega_s_rps, w @ kin.f_s_mps2)
