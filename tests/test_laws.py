@@ -80,8 +80,8 @@ def _rot_np(axis, a):
 
 
 def test_library_names():
-    expected = {"none", "1axis-continuous", "1axis-reversal", "1axis-4pos", "2axis-8pos",
-                "2axis-16pos", "2axis-16pos-improved", "2axis-5min", "2axis-continuous"}  # fmt: skip
+    expected = {"none", "1axis-continuous", "1axis-reversal", "1axis-4pos", "2axis-8pos", "2axis-16pos",
+                "2axis-16pos-improved", "2axis-5min", "2axis-calib", "2axis-continuous"}  # fmt: skip
     assert set(laws.names()) == expected
     for name in laws.names():
         assert isinstance(laws.describe(name), str) and laws.describe(name)
@@ -219,6 +219,27 @@ def _dwell_midpoints(law):
     dwell = np.broadcast_to(np.asarray(law.dwell_s), (n,))
     slot = dwell + np.abs(np.asarray(law.step_angles_rad)) / float(law.flip_rate_rps) + float(law.ramp_s)
     return np.concatenate([[0.0], np.cumsum(slot)[:-1]]) + dwell / 2
+
+
+@pytest.mark.parametrize("name", (*FLIP_LAWS, "2axis-calib"))
+def test_dwell_midpoints_follow_the_documented_timing(name):
+    law = laws.get(name)
+    np.testing.assert_allclose(np.asarray(law.dwell_midpoints_s()), _dwell_midpoints(law), rtol=1e-14)
+
+
+def test_calibration_law_points_every_sensor_axis_up_and_down_and_turns_about_each():
+    law = laws.get("2axis-calib")
+    g = _trajectory(law, jnp.asarray(_dwell_midpoints(law)))
+    up = np.round(np.asarray(g.C_sb)[:, 2, :], 12)  # body-up component of each sensor axis
+    for axis in range(3):
+        assert {1.0, -1.0} <= set(up[:, axis]), axis
+    # Mid-flip rates: each sensor axis carries the gimbal rate in some flip.
+    slots = _dwell_midpoints(law) + np.broadcast_to(np.asarray(law.dwell_s), (len(law.step_axes),)) / 2
+    w = np.abs(np.asarray(_trajectory(law, jnp.asarray(slots + 5.0)).omega_bs_s_rps))
+    assert np.all(w.max(axis=0) > 9.9 * DEG)
+    # The modulation law never points sensor x or y up in a dwell.
+    g16 = _trajectory(laws.get("2axis-16pos"), jnp.asarray(_dwell_midpoints(laws.get("2axis-16pos"))))
+    np.testing.assert_allclose(np.asarray(g16.C_sb)[:, 2, :2], 0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", FLIP_LAWS)

@@ -39,8 +39,7 @@ class FlipSequence(AbstractRotationLaw):
             raise ValueError("step_axes: a flip sequence needs at least one step")
         if any(not 0 <= k < len(self.axes) for k in self.step_axes):
             raise ValueError(
-                f"step_axes: each entry must index a gimbal of axes={self.axes!r}, got "
-                f"{self.step_axes!r}"
+                f"step_axes: each entry must index a gimbal of axes={self.axes!r}, got {self.step_axes!r}"
             )
         if jnp.shape(self.step_angles_rad) != (len(self.step_axes),):
             raise ValueError(
@@ -63,12 +62,22 @@ class FlipSequence(AbstractRotationLaw):
             len(self.axes),
         )
 
-    @property
-    def period_s(self):
+    def _durations_s(self):
         n = len(self.step_axes)
-        dur = move_duration_s(
+        flips = move_duration_s(
             self.step_angles_rad,
             jnp.broadcast_to(self.flip_rate_rps, (n,)),
             jnp.broadcast_to(self.ramp_s, (n,)),
         )
-        return jnp.sum(jnp.broadcast_to(self.dwell_s, (n,)) + dur)
+        return jnp.broadcast_to(self.dwell_s, (n,)), flips
+
+    @property
+    def period_s(self):
+        dwell, flips = self._durations_s()
+        return jnp.sum(dwell + flips)
+
+    def dwell_midpoints_s(self):
+        """``(n_steps,)`` middle of each dwell of the first cycle, s (dwell ``j`` precedes flip ``j``)."""
+        dwell, flips = self._durations_s()
+        starts = jnp.concatenate([jnp.zeros(1), jnp.cumsum(dwell + flips)[:-1]])
+        return starts + 0.5 * dwell

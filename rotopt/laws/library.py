@@ -75,6 +75,16 @@ _SEQ16_IMPROVED = _sensor_to_gimbal(_SEQ16_IMPROVED_IMU)
 # way, so the x gyro's scale-factor error leaves k * 360 deg per cycle about body x; reversing
 # them too needs 16 flips, an 80 min cycle on the Schuler period.
 _SEQ_5MIN = ((0, 90), (1, 180), (0, 90), (1, -180), (0, 90), (1, 180), (0, 90), (1, -180))
+# A calibration sequence (rotopt's, for observability rather than modulation), gimbal angles of
+# the x-outer, z-inner chain. Four +90 deg outer flips with the inner gimbal at 0 (sensor y and z
+# point up and down in turn, rotation about sensor x); outer to 90 deg, so that sensor z is
+# horizontal when the inner gimbal turns +90 deg (a z scale-factor error then tilts the IMU,
+# which the filter sees at once, instead of turning its heading); four +90 deg outer flips (now
+# about sensor y: sensor x points up and down); back. Then the same mirrored. Every sensor axis
+# dwells up and down and the IMU turns about every sensor axis while it is horizontal, which the
+# 180 deg flips of the modulation laws never do (sensor x stays horizontal in all their dwells).
+_SEQ_CALIB_HALF = ((0, 90),) * 4 + ((0, 90), (1, 90)) + ((0, 90),) * 4 + ((1, -90), (0, -90))
+_SEQ_CALIB = _SEQ_CALIB_HALF + tuple((axis, -angle) for axis, angle in _SEQ_CALIB_HALF)
 # Single-axis four positions 0 -> 180 -> 270 -> 90 -> 0 deg.
 _SEQ_4POS = ((0, 180), (0, 90), (0, -180), (0, -90))
 
@@ -115,8 +125,7 @@ def _continuous(axes, *, rate_dps, ramp_s, turn_deg, reversal):
     rate = jnp.asarray(rate_dps, dtype=float)
     if rate.shape not in ((), (1,), (len(axes),)):
         raise ValueError(
-            f"rate_dps: expected a scalar or {len(axes)} rates (one per gimbal), deg/s, got "
-            f"{rate_dps!r}"
+            f"rate_dps: expected a scalar or {len(axes)} rates (one per gimbal), deg/s, got {rate_dps!r}"
         )
     rate = jnp.broadcast_to(rate, (len(axes),))
     return ContinuousRotation(
@@ -166,6 +175,11 @@ _LIBRARY = {
         _five_minute,
         {"flip_interval_s": 300.0, "flip_rate_dps": 10.0, "ramp_s": 2.0},
         "a flip every 5 min: +-180 deg azimuth, +90 deg outer through all four quadrants",
+    ),
+    "2axis-calib": (
+        lambda **p: _flips(("x", "z"), _SEQ_CALIB, **p),
+        {**_FLIP_DEFAULTS, "dwell_s": 120.0},
+        "dual-axis 24-position calibration sequence: every sensor axis up and down, 120 s dwells",
     ),
     "2axis-continuous": (
         lambda **p: _continuous(("x", "z"), reversal=True, **p),

@@ -1,0 +1,489 @@
+"""Calibration by the navigation solution: the augmented error-state Kalman filter (SPEC §6).
+
+State of one SINS: its navigation errors (the 9 of :mod:`rotopt.states`, or 7 with the
+vertical channel held, where ``dv_U`` and ``dh`` are zero and dropped) followed by the IMU
+error coefficients chosen for calibration, by :class:`rotopt.ImuErrors` field name
+(:data:`CALIBRATABLE`). Coefficients are constants; calibrated biases take the prior's rate
+random walk as process noise. With a ``tandem`` reference the state holds two SINS, each
+with its own law and its own coefficients.
+
+Dynamics: the phi-angle error model of :mod:`rotopt.propagate`. The sensor error model is
+linear in its coefficients, so the coefficient columns of the system matrix are the exact
+forward-mode derivative of :func:`rotopt.propagate.sensor_forcing`. White noise (ARW, VRW)
+enters the navigation states; Gauss-Markov bias instability is not a filter state.
+
+Measurements (eqs 9-10), at every ``reference.interval_s``: horizontal position differences in
+metres ``(E, N)`` and velocity differences ``(E, N)`` in m/s (plus ``Up`` of each with a free
+vertical channel), SINS minus reference, or SINS 1 minus SINS 2 in tandem.
+
+Numerics: the filter works on scaled states ``x~ = D^-1 x``, ``D`` the prior 1-sigma of every
+state, so the initial covariance is the identity whatever the units (a gyro bias of 1e-8 rad/s
+next to a position of 1e3 m), and measurements are whitened by the reference noise. ``P~`` is
+integrated by RK4 on ``dP/dt = A P + P A^T + Q`` between measurements, the state by RK4 on
+``dx/dt = A x``, and measurements are applied in Joseph form ``P = (I-KH) P (I-KH)^T + K K^T``,
+symmetrized. ``sqrt(diag P~)`` is then directly the review's ``sigma_k = sqrt(P_k/P_0)`` (eq 14).
+Everything is one jit-compiled, checkpointed ``lax.scan``, differentiable in the laws' parameters.
+"""
+
+import math
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+from rotopt import earth, states
+from rotopt.imu import DETERMINISTIC, ImuErrors, ImuPrior
+from rotopt.integrate import rk4_step, scan_saved, time_grid
+from rotopt.kinematics import step_kinematics
+from rotopt.laws.base import AbstractRotationLaw
+from rotopt.motion import AbstractMotion, Stationary
+from rotopt.propagate import _vertical_mask, error_matrix, sensor_forcing
+
+CALIBRATABLE = tuple(DETERMINISTIC)
+"""Coefficient fields a filter can hold (every deterministic :class:`rotopt.ImuErrors` field)."""
+
+STANDARD = (
+    "gyro_bias_rps",
+    "accel_bias_mps2",
+    "gyro_scale",
+    "accel_scale",
+    "gyro_axis_rad",
+    "accel_axis_rad",
+)
+"""The usual calibration set: biases, scale factors, gyro axis angles, accelerometer
+non-orthogonalities (21 coefficients)."""
+
+_COMPONENTS = {
+    "gyro_axis_rad": ("Gxz", "Gxy", "Gyz", "Gyx", "Gzy", "Gzx"),
+    "accel_axis_rad": ("Ayz", "Azy", "Azx"),
+}
+_ARCSEC = math.pi / 180.0 / 3600.0
+_NAV_KEPT = {"held": (0, 1, 2, 3, 4, 6, 7), "free": tuple(range(states.N_NAV))}
+_NAV_DEFAULT_STD = (10.0 * _ARCSEC, 10.0 * _ARCSEC, 120.0 * _ARCSEC, 0.01, 0.01, 0.01, 1.0, 1.0, 1.0)
+"""Default initial 1-sigma of the navigation errors after alignment: level 10 arcsec, heading
+120 arcsec, velocity 0.01 m/s, position 1 m (latitude and longitude given in metres)."""
+
+
+def coefficient_labels(fields) -> tuple[str, ...]:
+    """One label per coefficient component, e.g. ``gyro_bias_rps[x]``, ``gyro_axis_rad[Gxz]``."""
+    out = []
+    for f in fields:
+        shape = DETERMINISTIC[f]
+        if f in _COMPONENTS:
+            names = _COMPONENTS[f]
+        elif shape == (3,):
+            names = ("x", "y", "z")
+        else:
+            names = tuple(f"{a}{b}" for a in "xyz" for b in "xyz")
+        out.extend(f"{f}[{n}]" for n in names)
+    return tuple(out)
+
+
+def check_fields(fields) -> tuple[str, ...]:
+    """Validate a choice of calibrated coefficient fields (names of :data:`CALIBRATABLE`)."""
+    fields = tuple(dict.fromkeys(fields))
+    if not fields:
+        raise ValueError("states: choose at least one coefficient field to calibrate")
+    for f in fields:
+        if f not in CALIBRATABLE:
+            raise ValueError(
+                f"states: {f!r} is not a coefficient field; expected some of {', '.join(CALIBRATABLE)}"
+            )
+    return fields
+
+
+class Reference(eqx.Module):
+    """What the SINS output is compared with, and how well it is known.
+
+    Build with :meth:`fixed`, :meth:`gnss` or :meth:`tandem`.
+
+    Attributes:
+        kind: ``"fixed"`` (site coordinates, zero velocity), ``"gnss"`` or ``"tandem"``.
+        position_std_m, velocity_std_mps: 1-sigma white measurement noise per component.
+        interval_s: time between measurements, s.
+        second_law: the other SINS's rotation law (tandem only).
+    """
+
+    kind: str = eqx.field(static=True)
+    position_std_m: float = eqx.field(static=True)
+    velocity_std_mps: float = eqx.field(static=True)
+    interval_s: float = eqx.field(static=True)
+    second_law: AbstractRotationLaw | None = None
+
+    def __check_init__(self):
+        for name in ("position_std_m", "velocity_std_mps", "interval_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name}: must be a finite positive number, got {value!r}")
+        if (self.kind == "tandem") != (self.second_law is not None):
+            raise ValueError("second_law: a tandem reference needs the second SINS's law, the others none")
+
+    @classmethod
+    def fixed(cls, position_std_m=0.1, velocity_std_mps=0.005, interval_s=1.0) -> "Reference":
+        """Known site coordinates and zero velocity of a fixed base (surveyed to ``position_std_m``;
+        ``velocity_std_mps`` covers the base's vibration)."""
+        return cls("fixed", float(position_std_m), float(velocity_std_mps), float(interval_s))
+
+    @classmethod
+    def gnss(cls, position_std_m=2.0, velocity_std_mps=0.05, interval_s=1.0) -> "Reference":
+        """A GNSS receiver's position and velocity."""
+        return cls("gnss", float(position_std_m), float(velocity_std_mps), float(interval_s))
+
+    @classmethod
+    def tandem(cls, second_law, position_std_m=0.01, velocity_std_mps=0.001, interval_s=1.0) -> "Reference":
+        """A second rotating SINS on the same vehicle with another law; the measurement is the
+        difference of the two outputs (the small noise stands for their data-sync errors)."""
+        if not isinstance(second_law, AbstractRotationLaw):
+            raise ValueError(f"second_law: expected a rotation law, got {type(second_law).__name__}")
+        return cls("tandem", float(position_std_m), float(velocity_std_mps), float(interval_s), second_law)
+
+
+class CalibrationModel(eqx.Module):
+    """The filter's model: laws, motion, sensor prior, calibrated fields and reference.
+
+    Attributes:
+        law: the (first) SINS's rotation law.
+        motion: vehicle motion (the filter linearizes about the true trajectory).
+        prior: sensor grade; its 1-sigma values are the initial coefficient uncertainties and
+            its white noise and rate random walk the process noise.
+        fields: calibrated coefficient fields (static).
+        reference: :class:`Reference`.
+        nav_std: ``(9,)`` initial 1-sigma of the navigation errors in the order of
+            :mod:`rotopt.states`, except latitude and longitude errors in metres (N, E).
+        vertical: ``"free"`` (default: the reference gives height too, and accelerometer
+            scale factors of level or vertical axes show only in the vertical channel) or
+            ``"held"`` (height from outside, as in :func:`rotopt.propagate`); static.
+    """
+
+    law: AbstractRotationLaw
+    motion: AbstractMotion
+    prior: ImuPrior
+    fields: tuple[str, ...] = eqx.field(static=True)
+    reference: Reference
+    nav_std: jax.Array
+    vertical: str = eqx.field(static=True)
+
+    def __init__(
+        self,
+        law,
+        motion,
+        prior,
+        fields=STANDARD,
+        reference=None,
+        nav_std=None,
+        vertical: Literal["held", "free"] = "free",
+    ):
+        if not isinstance(law, AbstractRotationLaw):
+            raise ValueError(
+                f"law: expected a rotation law (rotopt.laws.get(name)), got {type(law).__name__}"
+            )
+        if not isinstance(motion, AbstractMotion):
+            raise ValueError(f"motion: expected a rotopt.motion motion, got {type(motion).__name__}")
+        if not isinstance(prior, ImuPrior):
+            raise ValueError(
+                f"prior: expected rotopt.ImuPrior (rotopt.imu.grade(name)), got {type(prior).__name__}"
+            )
+        reference = Reference.fixed() if reference is None else reference
+        if not isinstance(reference, Reference):
+            raise ValueError(f"reference: expected rotopt.kalman.Reference, got {type(reference).__name__}")
+        if reference.kind == "fixed" and not isinstance(motion, Stationary):
+            raise ValueError(
+                "reference: 'fixed' (site coordinates) needs a Stationary motion; use gnss or tandem"
+            )
+        _vertical_mask(vertical)
+        self.fields = check_fields(fields)
+        for f in self.fields:
+            if not np.all(np.asarray(getattr(prior.std, f)) > 0.0):
+                raise ValueError(
+                    f"states: {f} has a zero prior sigma in grade {prior.name!r}; it cannot be scaled"
+                )
+        nav_std = np.asarray(_NAV_DEFAULT_STD if nav_std is None else nav_std, dtype=float)
+        if nav_std.shape != (states.N_NAV,) or not np.all(np.isfinite(nav_std) & (nav_std > 0.0)):
+            raise ValueError(f"nav_std: expected 9 positive finite 1-sigma values, got {nav_std}")
+        self.law, self.motion, self.prior, self.reference = law, motion, prior, reference
+        self.nav_std = jnp.asarray(nav_std)
+        self.vertical = vertical
+
+    # --- layout ---------------------------------------------------------------------------
+    @property
+    def laws(self) -> tuple[AbstractRotationLaw, ...]:
+        """One law per SINS in the state."""
+        second = self.reference.second_law
+        return (self.law,) if second is None else (self.law, second)
+
+    @property
+    def nav_kept(self) -> tuple[int, ...]:
+        return _NAV_KEPT[self.vertical]
+
+    @property
+    def n_coefficients(self) -> int:
+        return sum(math.prod(DETERMINISTIC[f]) for f in self.fields)
+
+    @property
+    def n_block(self) -> int:
+        """States per SINS."""
+        return len(self.nav_kept) + self.n_coefficients
+
+    @property
+    def n_states(self) -> int:
+        return self.n_block * len(self.laws)
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """State labels: ``phi_E``... then coefficient labels; tandem blocks prefixed ``1:``/``2:``."""
+        block = tuple(states.NAMES[i] for i in self.nav_kept) + coefficient_labels(self.fields)
+        if len(self.laws) == 1:
+            return block
+        return tuple(f"{k}:{name}" for k in (1, 2) for name in block)
+
+    @property
+    def coefficient_index(self) -> np.ndarray:
+        """Indices of the (first SINS's) coefficient states."""
+        n_nav = len(self.nav_kept)
+        return np.arange(n_nav, n_nav + self.n_coefficients)
+
+    def scale(self):
+        """``(n_states,)`` 1-sigma of every state at ``t = 0`` (SI; lat/lon errors in rad)."""
+        lat = self.motion.initial_position[0]
+        r_m, r_n = earth.radii_m(lat)
+        h = self.motion.initial_position[2]
+        nav = self.nav_std.at[6].divide(r_m + h).at[7].divide((r_n + h) * jnp.cos(lat))
+        coef = jnp.concatenate([jnp.ravel(getattr(self.prior.std, f)) for f in self.fields])
+        block = jnp.concatenate([nav[jnp.array(self.nav_kept)], coef])
+        return jnp.tile(block, len(self.laws))
+
+    @property
+    def n_measurements(self) -> int:
+        return 6 if self.vertical == "free" else 4
+
+    def measurement_std(self):
+        """``(n_measurements,)`` 1-sigma of the measurement noise: positions (m), then velocities (m/s)."""
+        n = self.n_measurements // 2
+        r = self.reference
+        return jnp.concatenate([jnp.full(n, r.position_std_m), jnp.full(n, r.velocity_std_mps)])
+
+    # --- matrices --------------------------------------------------------------------------
+    def _coefficients(self, c):
+        """An :class:`ImuErrors` holding the flat coefficient vector ``c`` in the calibrated fields."""
+        zero = ImuErrors()
+        _, unravel = ravel_pytree([getattr(zero, f) for f in self.fields])
+        return eqx.tree_at(lambda e: [getattr(e, f) for f in self.fields], zero, list(unravel(c)))
+
+    def _block_system(self, kin):
+        """Unscaled ``A`` and ``Q`` of one SINS's block at one instant."""
+        mask = _vertical_mask(self.vertical)
+        kept = jnp.array(self.nav_kept)
+        n_nav, n_c = len(self.nav_kept), self.n_coefficients
+        f_nav = (error_matrix(kin) * mask[:, None])[kept][:, kept]
+        g = jax.jacfwd(lambda c: sensor_forcing(self._coefficients(c), kin))(jnp.zeros(n_c))
+        g = (g * mask[:, None])[kept]
+        a = jnp.zeros((n_nav + n_c, n_nav + n_c)).at[:n_nav, :n_nav].set(f_nav).at[:n_nav, n_nav:].set(g)
+        # White noise: ARW into the attitude, VRW into the velocity (sensor axes).
+        b = jnp.zeros((states.N_NAV, 6)).at[states.ATT, :3].set(-kin.C_sn).at[states.VEL, 3:].set(kin.C_sn)
+        b = (b * mask[:, None])[kept]
+        white, _, _, rrw = self.prior.std.noise_parameters()
+        q = jnp.zeros_like(a).at[:n_nav, :n_nav].set(b @ jnp.diag(white**2) @ b.T)
+        offset = n_nav
+        for f in self.fields:
+            size = math.prod(DETERMINISTIC[f])
+            if f == "gyro_bias_rps":
+                q = q.at[offset + jnp.arange(3), offset + jnp.arange(3)].set(rrw[:3] ** 2)
+            elif f == "accel_bias_mps2":
+                q = q.at[offset + jnp.arange(3), offset + jnp.arange(3)].set(rrw[3:] ** 2)
+            offset += size
+        return a, q
+
+    def system(self, kins):
+        """Scaled ``A~`` and ``Q~`` at one instant; ``kins`` holds one :class:`Kinematics` per SINS."""
+        blocks = [self._block_system(k) for k in kins]
+        a = jax.scipy.linalg.block_diag(*[b[0] for b in blocks])
+        q = jax.scipy.linalg.block_diag(*[b[1] for b in blocks])
+        d = self.scale()
+        return a * d[None, :] / d[:, None], q / (d[:, None] * d[None, :])
+
+    def measurement_matrix(self, pos):
+        """Whitened, scaled ``H~`` ``(n_measurements, n_states)`` at the true position ``pos``."""
+        lat, h = pos[0], pos[2]
+        r_m, r_n = earth.radii_m(lat)
+        rows = {states.NAMES.index("dlon"): (r_n + h) * jnp.cos(lat), states.NAMES.index("dlat"): r_m + h}
+        picks = [(states.NAMES.index("dlon"), 0), (states.NAMES.index("dlat"), 1)]
+        picks += [(states.VEL.start, None), (states.VEL.start + 1, None)]
+        if self.vertical == "free":
+            picks = picks[:2] + [(states.HEIGHT, 2)] + picks[2:] + [(states.VEL_U, None)]
+        h_block = jnp.zeros((self.n_measurements, self.n_block))
+        for row, (state, pos_axis) in enumerate(picks):
+            col = self.nav_kept.index(state)
+            gain = rows.get(state, 1.0) if pos_axis is not None else 1.0
+            h_block = h_block.at[row, col].set(gain)
+        full = h_block if len(self.laws) == 1 else jnp.concatenate([h_block, -h_block], axis=1)
+        return full * self.scale()[None, :] / self.measurement_std()[:, None]
+
+
+def _stage_kinematics(model: CalibrationModel, t, pos, dt):
+    """Per SINS, the kinematics at the RK4 stages of ``[t, t + dt]``, and the next true position."""
+    kins, pos_next = [], pos
+    for law in model.laws:
+        kin, pos_next = step_kinematics(model.motion, law, t, pos, dt)
+        kins.append(kin)
+    return kins, pos_next
+
+
+def _predict(model, t, pos, x, p, dt):
+    """One RK4 step of the state mean and covariance."""
+    kins, pos_next = _stage_kinematics(model, t, pos, dt)
+    a, q = jax.vmap(lambda *ks: model.system(ks))(*kins)
+
+    def rhs(stage, y):
+        xs, ps = y
+        return a[stage] @ xs, a[stage] @ ps + ps @ a[stage].T + q[stage]
+
+    x, p = rk4_step(rhs, (x, p), dt)
+    return pos_next, x, 0.5 * (p + p.T)
+
+
+def _update(h, x, p, z):
+    """Joseph-form update with whitened measurement ``z`` (unit noise)."""
+    s = h @ p @ h.T + jnp.eye(h.shape[0])
+    k = jnp.linalg.solve(s, h @ p).T
+    i_kh = jnp.eye(p.shape[0]) - k @ h
+    p = i_kh @ p @ i_kh.T + k @ k.T
+    return x + k @ (z - h @ x), 0.5 * (p + p.T)
+
+
+class FilterResult(eqx.Module):
+    """Filter histories at the saved times.
+
+    Attributes:
+        t_s: ``(N,)`` s.
+        labels: state labels (:attr:`CalibrationModel.labels`).
+        prior_std: ``(n,)`` initial 1-sigma of every state (SI; lat/lon in rad).
+        sigma_ratio: ``(N, n)`` ``sqrt(P_k(j,j) / P_0(j,j))``, the review's sigma_k (eq 14).
+        estimate: ``(N, n)`` state estimates, SI (zeros for the covariance channel).
+        min_eigenvalue: ``(N,)`` smallest eigenvalue of the scaled covariance (>= 0 up to rounding).
+    """
+
+    t_s: jax.Array
+    labels: tuple[str, ...] = eqx.field(static=True)
+    prior_std: jax.Array
+    sigma_ratio: jax.Array
+    estimate: jax.Array
+    min_eigenvalue: jax.Array
+
+    @property
+    def std(self):
+        """``(N, n)`` 1-sigma of every state, SI."""
+        return self.sigma_ratio * self.prior_std[None, :]
+
+
+def _grid(model, duration_s, dt_s, save_dt_s):
+    interval = model.reference.interval_s
+    save_dt_s = interval if save_dt_s is None else save_dt_s
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
+        raise ValueError(f"dt_s: must be a finite positive number of seconds, got {dt_s!r}")
+    steps = round(interval / dt_s)
+    if steps < 1 or abs(steps * dt_s - interval) > 1e-9 * interval:
+        raise ValueError(f"dt_s: must divide the reference interval {interval:g} s, got {dt_s:g} s")
+    n_saves, save_every = time_grid(duration_s, interval, save_dt_s)
+    return n_saves, save_every, steps
+
+
+@eqx.filter_jit
+def _run(model, z, dt, n_saves, save_every, steps):
+    n = model.n_states
+    pos0 = model.motion.initial_position
+    interval = dt * steps
+
+    def interval_step(k, carry):
+        pos, x, p = carry
+        t0 = k.astype(float) * interval
+
+        def one(j, c):
+            return _predict(model, t0 + j.astype(float) * dt, *c, dt)
+
+        pos, x, p = jax.lax.fori_loop(0, steps, one, (pos, x, p))
+        h = model.measurement_matrix(pos)
+        zk = h @ x if z is None else z[k] / model.measurement_std()
+        x, p = _update(h, x, p, zk)
+        return pos, x, p
+
+    def save(carry):
+        _, x, p = carry
+        return x, jnp.sqrt(jnp.diagonal(p)), jnp.linalg.eigvalsh(jax.lax.stop_gradient(p))[0]
+
+    carry0 = (pos0, jnp.zeros(n), jnp.eye(n))
+    (x, sig, lam), _ = scan_saved(interval_step, carry0, n_saves, save_every, save)
+    return x, sig, lam
+
+
+def _result(model, x, sig, lam, n_saves, save_every):
+    d = model.scale()
+    return FilterResult(
+        t_s=jnp.arange(n_saves + 1, dtype=float) * (save_every * model.reference.interval_s),
+        labels=model.labels,
+        prior_std=d,
+        sigma_ratio=sig,
+        estimate=x * d[None, :],
+        min_eigenvalue=lam,
+    )
+
+
+def covariance_channel(
+    model: CalibrationModel, *, duration_s: float, dt_s: float = 1.0, save_dt_s: float | None = None
+) -> FilterResult:
+    """The filter's covariance alone (no data): sigma_k histories of every state.
+
+    Args:
+        model: :class:`CalibrationModel`.
+        duration_s: horizon, s (a whole multiple of ``save_dt_s``).
+        dt_s: RK4 step, s (divides the measurement interval).
+        save_dt_s: output spacing, s (a whole multiple of the measurement interval; default it).
+    """
+    n_saves, save_every, steps = _grid(model, duration_s, dt_s, save_dt_s)
+    x, sig, lam = _run(model, None, float(dt_s), n_saves, save_every, steps)
+    return _result(model, jnp.zeros_like(x), sig, lam, n_saves, save_every)
+
+
+def run_filter(
+    model: CalibrationModel, measurements, *, dt_s: float = 1.0, save_dt_s: float | None = None
+) -> FilterResult:
+    """The full filter on measurements ``(M, n_measurements)``, taken at ``k * interval_s``,
+    ``k = 1..M``: positions E, N (, U) in m, then velocities E, N (, U) in m/s, SINS minus
+    reference (tandem: SINS 1 minus SINS 2). See :func:`measurements_from`."""
+    z = jnp.asarray(measurements, dtype=float)
+    if z.ndim != 2 or z.shape[1] != model.n_measurements:
+        raise ValueError(
+            f"measurements: expected shape (M, {model.n_measurements}) (positions m, velocities m/s), "
+            f"got {z.shape}"
+        )
+    duration_s = z.shape[0] * model.reference.interval_s
+    n_saves, save_every, steps = _grid(model, duration_s, dt_s, save_dt_s)
+    x, sig, lam = _run(model, z, float(dt_s), n_saves, save_every, steps)
+    return _result(model, x, sig, lam, n_saves, save_every)
+
+
+def measurements_from(model: CalibrationModel, runs, key):
+    """Measurements for :func:`run_filter` from simulated runs (one per SINS: results of
+    :func:`rotopt.strapdown.simulate` or :func:`rotopt.propagate`, saved at the reference's
+    interval), plus the reference's white noise drawn from ``key``.
+
+    Row ``k`` is the error at ``t = (k + 1) * interval_s`` (the initial row is dropped).
+    """
+    runs = tuple(runs) if isinstance(runs, list | tuple) else (runs,)
+    if len(runs) != len(model.laws):
+        raise ValueError(f"runs: expected {len(model.laws)} simulated run(s), one per SINS, got {len(runs)}")
+    dt_saved = float(runs[0].t_s[1] - runs[0].t_s[0])
+    if abs(dt_saved - model.reference.interval_s) > 1e-9 * dt_saved:
+        raise ValueError(
+            f"runs: saved every {dt_saved:g} s; save them at the reference interval "
+            f"{model.reference.interval_s:g} s"
+        )
+    n_axes = model.n_measurements // 2
+
+    def rows(r):
+        return jnp.concatenate([r.position_error_m[1:, :n_axes], r.velocity_error_mps[1:, :n_axes]], axis=1)
+
+    z = rows(runs[0]) if len(runs) == 1 else rows(runs[0]) - rows(runs[1])
+    return z + model.measurement_std()[None, :] * jax.random.normal(key, z.shape)

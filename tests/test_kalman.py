@@ -1,0 +1,253 @@
+"""The augmented Kalman filter and its covariance channel.
+
+Independent references: the posterior variance of a state confined to a known unobservable
+direction ``u`` (``var = u_j^2 / (u^T P0^-1 u)``), for the stationary-alignment pairs east
+accelerometer bias / tilt and east gyro bias / heading; the symmetry bound of a tandem of two
+identical systems (``sigma >= 1/sqrt 2``); a Monte Carlo of the filter on linear-propagator
+truths; central finite differences.
+"""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rotopt
+from rotopt import kalman, laws, motion
+from rotopt.imu import ImuErrors, ImuPrior, grade
+from rotopt.kalman import CalibrationModel, Reference
+
+LAT_DEG = 58.0
+BASE = motion.Stationary(lat_deg=LAT_DEG)
+OMEGA = 7.292115e-5
+ARCSEC = math.pi / 180.0 / 3600.0
+_S2 = math.sin(math.radians(LAT_DEG)) ** 2
+G_58 = 9.7803253359 * (1 + 0.00193185265241 * _S2) / math.sqrt(1 - 6.69437999014e-3 * _S2)
+NAV = grade("navigation")
+
+
+def _sigma(result, label):
+    return np.asarray(result.sigma_ratio[:, result.labels.index(label)])
+
+
+def _channel(law_name, fields, hours, interval_s=10.0, vertical="held", **kw):
+    model = CalibrationModel(
+        laws.get(law_name),
+        BASE,
+        NAV,
+        fields=fields,
+        reference=Reference.fixed(interval_s=interval_s),
+        vertical=vertical,
+        **kw,
+    )
+    return model, kalman.covariance_channel(model, duration_s=hours * 3600.0, dt_s=1.0, save_dt_s=600.0)
+
+
+def test_stationary_east_accelerometer_bias_matches_its_unobservable_direction():
+    """No rotation, fixed base: (phi_N = 1, phi_U = tan L, b_E = g) leaves velocity and position
+    unchanged, so b_E can only be learnt down to g^2 / (1/s_N^2 + tan^2 L/s_U^2 + g^2/s_b^2)."""
+    model, r = _channel("none", ("accel_bias_mps2",), hours=12.0)
+    s_n, s_u = model.nav_std[1], model.nav_std[2]
+    s_b = float(NAV.std.accel_bias_mps2[0])
+    tan = math.tan(math.radians(LAT_DEG))
+    expected = G_58 / math.sqrt(1 / s_n**2 + tan**2 / s_u**2 + G_58**2 / s_b**2) / s_b
+    assert _sigma(r, "accel_bias_mps2[x]")[-1] == pytest.approx(expected, rel=2e-3)
+    # Height held: the vertical accelerometer is not seen at all.
+    assert _sigma(r, "accel_bias_mps2[z]")[-1] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_stationary_east_gyro_bias_matches_its_unobservable_direction():
+    """No rotation: (phi_U = 1, eps_E = -Omega cos L) is unobservable (the gyrocompass cannot
+    tell an east drift from a heading error)."""
+    model, r = _channel("none", ("gyro_bias_rps",), hours=12.0)
+    s_u = float(model.nav_std[2])
+    s_e = float(NAV.std.gyro_bias_rps[0])
+    w = OMEGA * math.cos(math.radians(LAT_DEG))
+    expected = w / math.sqrt(1 / s_u**2 + w**2 / s_e**2) / s_e
+    assert _sigma(r, "gyro_bias_rps[x]")[-1] == pytest.approx(expected, rel=2e-3)
+    # The north gyro is seen through the tilt it builds: it converges.
+    assert _sigma(r, "gyro_bias_rps[y]")[-1] < 0.2
+
+
+def test_sigma_of_constant_coefficients_never_grows_and_covariance_stays_psd():
+    _, r = _channel("2axis-16pos", kalman.STANDARD, hours=3.0, vertical="free")
+    s = np.asarray(r.sigma_ratio)[:, -21:]
+    assert np.all(np.diff(s, axis=0) <= 1e-12)
+    assert np.all(s[0] == pytest.approx(1.0, abs=1e-12))
+    assert float(np.min(r.min_eigenvalue)) > -1e-9
+
+
+def test_tandem_of_identical_laws_cannot_go_below_the_symmetry_bound():
+    """Two identical systems measured only against each other: the sum of their errors is never
+    seen, and for constant coefficients its variance stays twice the prior's, so no coefficient's
+    sigma_k can drop below 1/sqrt(2); with a second law that differs, it can."""
+    fields = ("gyro_bias_rps", "accel_bias_mps2", "gyro_scale")
+
+    def run(second):
+        model = CalibrationModel(
+            laws.get("2axis-16pos"),
+            BASE,
+            NAV,
+            fields=fields,
+            reference=Reference.tandem(laws.get(second), interval_s=10.0),
+        )
+        r = kalman.covariance_channel(model, duration_s=2 * 3600.0, save_dt_s=600.0)
+        return np.asarray(r.sigma_ratio)[:, ["[" in label for label in r.labels]]
+
+    same = run("2axis-16pos")
+    assert np.min(same) >= 1 / math.sqrt(2) - 1e-6
+    assert np.min(same[-1]) < 1 / math.sqrt(2) + 1e-3  # the bound is reached (difference fully seen)
+    other = run("2axis-calib")
+    assert np.min(other[-1]) < 0.3
+
+
+PRIOR_MC = ImuPrior(
+    name="mc",
+    std=ImuErrors.from_datasheet(
+        gyro_bias_dph=0.01,
+        accel_bias_ug=50.0,
+        gyro_scale_ppm=20.0,
+        gyro_arw_dpsh=0.002,
+        accel_vrw_ug_per_sqrthz=10.0,
+    ),
+)
+
+
+def test_filter_errors_match_its_covariance_in_monte_carlo():
+    """Truths from the linear propagator (sampled coefficients, initial errors and noise), the
+    filter run on their measurements: the spread of its estimation errors is its own sigma."""
+    fields = ("gyro_bias_rps", "accel_bias_mps2", "gyro_scale")
+    model = CalibrationModel(
+        laws.get("1axis-4pos", dwell_s=120.0),
+        BASE,
+        PRIOR_MC,
+        fields=fields,
+        reference=Reference.fixed(interval_s=10.0),
+        vertical="held",
+    )
+    duration_s = 1800.0
+    d = np.asarray(model.scale())
+    n_nav = len(model.nav_kept)
+
+    def one(key):
+        k_coef, k_nav, k_noise, k_meas = jax.random.split(key, 4)
+        truth = PRIOR_MC.sample(k_coef)
+        x0_kept = jnp.asarray(d[:n_nav]) * jax.random.normal(k_nav, (n_nav,))
+        x0 = jnp.zeros(9).at[jnp.array(model.nav_kept)].set(x0_kept)
+        run = rotopt.propagate(
+            model.law,
+            truth,
+            BASE,
+            duration_s=duration_s,
+            dt_s=1.0,
+            save_dt_s=10.0,
+            initial_error=x0,
+            key=k_noise,
+        )
+        z = kalman.measurements_from(model, run, k_meas)
+        est = kalman.run_filter(model, z, save_dt_s=600.0).estimate[-1]
+        coef = jnp.concatenate([jnp.ravel(getattr(truth, f)) for f in fields])
+        return est[n_nav:] - coef
+
+    errors = np.asarray(jax.vmap(one)(jax.random.split(jax.random.key(7), 300)))
+    sigma = np.asarray(
+        kalman.covariance_channel(model, duration_s=duration_s, save_dt_s=600.0).std[-1, n_nav:]
+    )
+    ratio = errors.std(axis=0) / sigma
+    assert np.all((ratio > 0.8) & (ratio < 1.2)), ratio
+    assert np.mean(errors**2 / sigma**2) == pytest.approx(1.0, abs=0.1)
+    assert np.all(np.abs(errors.mean(axis=0)) < 4 * sigma / math.sqrt(300))
+
+
+def test_gradient_wrt_dwell_matches_finite_differences():
+    model = CalibrationModel(
+        laws.get("2axis-8pos", dwell_s=120.0),
+        BASE,
+        NAV,
+        fields=("gyro_bias_rps", "gyro_scale"),
+        reference=Reference.fixed(interval_s=10.0),
+    )
+
+    def loss(dwell):
+        m = eqx.tree_at(lambda m: m.law.dwell_s, model, dwell)
+        r = kalman.covariance_channel(m, duration_s=3600.0, save_dt_s=600.0)
+        return jnp.sum(jnp.log(r.sigma_ratio[-1, -6:]))
+
+    p0 = model.law.dwell_s
+    grad = jax.grad(loss)(p0)
+    h = 1e-6
+    fd = (loss(p0 + h) - loss(p0 - h)) / (2 * h)
+    assert float(jnp.abs(fd)) > 0.0
+    assert float(grad) == pytest.approx(float(fd), rel=1e-4)
+
+
+def test_no_retrace_for_new_law_values_and_same_seed_same_numbers():
+    def model(dwell, sigma_scale):
+        prior = ImuPrior(name="x", std=jax.tree.map(lambda a: a * sigma_scale, NAV.std))
+        return CalibrationModel(
+            laws.get("1axis-4pos", dwell_s=dwell),
+            BASE,
+            prior,
+            fields=("gyro_bias_rps",),
+            reference=Reference.fixed(interval_s=10.0),
+        )
+
+    kw = dict(duration_s=600.0, save_dt_s=600.0)
+    kalman.covariance_channel(model(60.0, 1.0), **kw)
+    before = kalman._run._cached._cache_size()
+    a = kalman.covariance_channel(model(90.0, 2.0), **kw)
+    b = kalman.covariance_channel(model(90.0, 2.0), **kw)
+    assert kalman._run._cached._cache_size() == before
+    np.testing.assert_array_equal(np.asarray(a.sigma_ratio), np.asarray(b.sigma_ratio))
+
+
+def test_labels_and_layout():
+    m = CalibrationModel(laws.get("none"), BASE, NAV, fields=kalman.STANDARD, vertical="held")
+    assert m.n_states == 7 + 21 and len(m.labels) == m.n_states
+    assert m.labels[7] == "gyro_bias_rps[x]" and "gyro_axis_rad[Gzx]" in m.labels
+    assert m.n_measurements == 4
+    free = CalibrationModel(laws.get("none"), BASE, NAV, fields=("gyro_bias_rps",))
+    assert free.n_states == 12 and free.n_measurements == 6
+    t = CalibrationModel(
+        laws.get("none"),
+        BASE,
+        NAV,
+        fields=("gyro_bias_rps",),
+        reference=Reference.tandem(laws.get("2axis-16pos")),
+    )
+    assert t.n_states == 24 and t.labels[0] == "1:phi_E" and t.labels[12] == "2:phi_E"
+
+
+@pytest.mark.parametrize(
+    ("build", "word"),
+    [
+        (lambda: CalibrationModel(laws.get("none"), BASE, NAV, fields=("gyro_bias",)), "states"),
+        (lambda: CalibrationModel(laws.get("none"), BASE, NAV, fields=()), "states"),
+        (lambda: CalibrationModel(laws.get("none"), BASE, PRIOR_MC, fields=("accel_scale",)), "accel_scale"),
+        (lambda: CalibrationModel(laws.get("none"), motion.Ship(), NAV), "reference"),
+        (lambda: CalibrationModel("none", BASE, NAV), "law"),
+        (lambda: CalibrationModel(laws.get("none"), BASE, NAV.std), "prior"),
+        (lambda: CalibrationModel(laws.get("none"), BASE, NAV, nav_std=np.ones(7)), "nav_std"),
+        (lambda: CalibrationModel(laws.get("none"), BASE, NAV, vertical="up"), "vertical"),
+        (lambda: Reference.gnss(position_std_m=0.0), "position_std_m"),
+        (lambda: Reference.fixed(interval_s=float("nan")), "interval_s"),
+        (lambda: Reference.tandem("2axis-16pos"), "second_law"),
+        (
+            lambda: kalman.covariance_channel(
+                CalibrationModel(laws.get("none"), BASE, NAV, reference=Reference.fixed(interval_s=2.5)),
+                duration_s=60.0,
+            ),
+            "dt_s",
+        ),
+        (
+            lambda: kalman.run_filter(CalibrationModel(laws.get("none"), BASE, NAV), np.zeros((5, 4))),
+            "measurements",
+        ),
+    ],
+)
+def test_bad_inputs_name_the_argument(build, word):
+    with pytest.raises(ValueError, match=word):
+        build()
