@@ -8,7 +8,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from rotopt import earth, imu, laws, motion, rotations, strapdown  # noqa: E402
+from rotopt import calibration, earth, imu, kalman, laws, motion, observability, rotations, strapdown  # noqa: E402
 from rotopt.imu import ImuErrors, ImuPrior  # noqa: E402
 from rotopt.propagate import PropagationResult, covariance, propagate  # noqa: E402
 
@@ -16,11 +16,14 @@ __all__ = [
     "ImuErrors",
     "ImuPrior",
     "PropagationResult",
+    "calibration",
     "covariance",
     "earth",
     "imu",
+    "kalman",
     "laws",
     "motion",
+    "observability",
     "propagate",
     "rotations",
     "strapdown",
