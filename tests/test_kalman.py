@@ -251,3 +251,21 @@ def test_labels_and_layout():
 def test_bad_inputs_name_the_argument(build, word):
     with pytest.raises(ValueError, match=word):
         build()
+
+
+def test_coefficient_columns_are_exact_because_the_error_model_is_linear():
+    """The filter's coefficient columns are a derivative at zero; they serve for any value only
+    because eqs (6)-(7) are linear in the coefficients: check G c against the forcing of c itself,
+    mid-flip (rates and accelerations non-zero), for every calibratable field."""
+    from rotopt.kinematics import kinematics
+    from rotopt.propagate import sensor_forcing
+
+    law = laws.get("2axis-calib")
+    model = CalibrationModel(law, BASE, NAV, fields=kalman.CALIBRATABLE, vertical="free")
+    t = float(law.dwell_midpoints_s()[3]) + 60.0 + 4.0  # 4 s into the fourth flip
+    kin = kinematics(BASE, law, jnp.asarray(t), BASE.lat_rad, BASE.h_m)
+    assert float(jnp.linalg.norm(kin.omegadot_s_rps2)) > 0.0
+    a, _ = model._block_system(kin)
+    c = jax.random.normal(jax.random.key(3), (model.n_coefficients,)) * model.scale()[9:]
+    direct = sensor_forcing(model._coefficients(c), kin)
+    np.testing.assert_allclose(np.asarray(a[:9, 9:] @ c), np.asarray(direct), rtol=1e-12, atol=1e-22)

@@ -91,6 +91,10 @@ def test_som_and_covariance_channel_agree_for_a_constant_system():
             assert sigma > 0.99, label
         if share < 1e-6:
             assert sigma < 0.9, label
+    # SPEC §8: with no rotation, gyro scale factors and axis angles stay at sigma_k ~ 1.
+    for label, sigma in zip(r.labels, final):
+        if label.startswith(("gyro_scale", "gyro_axis_rad")):
+            assert sigma > 0.99, label
 
 
 def test_modulation_law_leaves_level_accelerometer_scale_factors_unobservable():
