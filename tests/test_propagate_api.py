@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import rotopt
-from rotopt import laws, motion
-from rotopt.propagate import _propagate
+from rotopt import earth, laws, motion
+from rotopt.propagate import NOISE_TERMS, _noise_covariance, _propagate
 
 M = motion.Stationary(lat_deg=58.0)
 
@@ -108,8 +108,10 @@ def test_vmap_over_error_draws_and_laws_equals_python_loop():
 def test_same_seed_same_numbers_and_noise_matches_covariance():
     """Monte Carlo of noise realizations against the covariance channel (independent method)."""
     errors = rotopt.ImuErrors.from_datasheet(
-        gyro_arw_dpsh=0.01, accel_vrw_ug_per_sqrthz=50.0,
-        gyro_bias_instability_dph=0.01, gyro_bias_tau_s=600.0,
+        gyro_arw_dpsh=0.01,
+        accel_vrw_ug_per_sqrthz=50.0,
+        gyro_bias_instability_dph=0.01,
+        gyro_bias_tau_s=600.0,
     )
     prior = rotopt.ImuPrior(name="noise-only", std=errors)
     law = laws.get("1axis-reversal")
@@ -142,6 +144,83 @@ def test_deterministic_covariance_matches_monte_carlo_of_prior_draws():
     mc_std = np.std(np.asarray(mc), axis=0)[-1, :2]
     cov = rotopt.covariance(law, prior, M, **kw)
     np.testing.assert_allclose(mc_std, np.asarray(cov.position_std_m[-1, :2]), rtol=0.15)
+    # The East/North covariance, cross term included, against the draws' sample covariance.
+    en = np.asarray(cov.horizontal_cov_m2)
+    assert en.shape == (cov.t_s.size, 2, 2)
+    np.testing.assert_allclose(np.trace(en, axis1=1, axis2=2), np.asarray(cov.horizontal_rms_m) ** 2,
+                               rtol=1e-12, atol=0.0)  # fmt: skip
+    mc_en = np.cov(np.asarray(mc)[:, -1, :2], rowvar=False)
+    corr = en[-1, 0, 1] / np.sqrt(en[-1, 0, 0] * en[-1, 1, 1])
+    assert abs(corr) > 0.2  # a case whose East and North errors are correlated
+    mc_corr = mc_en[0, 1] / np.sqrt(mc_en[0, 0] * mc_en[1, 1])
+    assert mc_corr == pytest.approx(corr, abs=0.12)  # the standard error is (1 - corr^2)/sqrt(300)
+
+
+NOISE_KW = dict(duration_s=1800.0, dt_s=2.0, save_dt_s=600.0)
+
+
+def test_noise_terms_split_the_noise_variance_and_match_closed_forms():
+    """White noise, bias instability and rate random walk are budget terms of their own.
+
+    Fixed base, no rotation, accelerometer noise only: the horizontal error obeys Schuler's
+    equation with the Foucault rotation, ``x'' + 2i W_z x' + w_s^2 x = n``, whose variance
+    for isotropic noise is that of an oscillator at ``w^2 = w_s^2 + W_z^2``: white noise of
+    density ``N^2`` gives ``N^2 / w^2 (t/2 - sin(2wt) / 4w)`` per axis, a random-walk bias
+    ``K^2 / w^4 (3t/2 - 2 sin(wt)/w + sin(2wt) / 4w)``. A Gauss-Markov bias whose correlation
+    time is far beyond the horizon is a random constant: its term equals the term of a
+    deterministic bias with the same sigma (sensitivities, not the covariance equation).
+    The three sources are in one prior, so each term must come out of the mix alone.
+    """
+    vrw_ug, rrw_ug, gm_ug, gm_dph = 50.0, 50.0, 20.0, 0.01
+    noisy = rotopt.ImuErrors.from_datasheet(
+        accel_vrw_ug_per_sqrthz=vrw_ug, accel_rrw_ug_per_sqrth=rrw_ug, accel_bias_instability_ug=gm_ug,
+        gyro_bias_instability_dph=gm_dph, accel_bias_tau_s=1e10, gyro_bias_tau_s=1e10,
+    )  # fmt: skip
+    law = laws.get("none")
+    cov = rotopt.covariance(law, rotopt.ImuPrior(name="noise", std=noisy), M, **NOISE_KW)
+    assert set(NOISE_TERMS) <= set(cov.term_horizontal_rms_m)
+    var = {k: np.asarray(cov.term_horizontal_rms_m[k]) ** 2 for k in NOISE_TERMS}
+    np.testing.assert_allclose(sum(var.values()), np.asarray(cov.horizontal_rms_m) ** 2, rtol=1e-12)
+
+    t = np.asarray(cov.t_s)[1:]
+    lat = np.deg2rad(58.0)
+    r_m, r_n = (float(r) for r in earth.radii_m(lat))
+    w = np.sqrt(
+        float(earth.gravity_mps2(lat, 0.0)) / np.sqrt(r_m * r_n) + (earth.OMEGA_IE_RPS * np.sin(lat)) ** 2
+    )
+    ug = 9.80665e-6
+    white = 2.0 * (vrw_ug * ug) ** 2 / w**2 * (t / 2 - np.sin(2 * w * t) / (4 * w))
+    rrw = (
+        2.0
+        * (rrw_ug * ug / 60.0) ** 2
+        / w**4
+        * (1.5 * t - 2 * np.sin(w * t) / w + np.sin(2 * w * t) / (4 * w))
+    )
+    np.testing.assert_allclose(var["white_noise"][1:], white, rtol=1e-5)
+    # Earth-rate couplings of the tilt, left out of the closed form, add a few 1e-4.
+    np.testing.assert_allclose(var["rate_random_walk"][1:], rrw, rtol=2e-3)
+
+    constant = rotopt.ImuErrors.from_datasheet(accel_bias_ug=gm_ug, gyro_bias_dph=gm_dph)
+    det = rotopt.covariance(law, rotopt.ImuPrior(name="bias", std=constant), M, **NOISE_KW)
+    np.testing.assert_allclose(var["bias_instability"], np.asarray(det.horizontal_rms_m) ** 2, rtol=1e-5)
+
+
+def test_noise_sources_batched_equal_one_integration_of_all_sources():
+    """The per-source covariances (one batched integration) add up to the covariance of all
+    sources integrated together, which is what the single noise term was."""
+    errors = rotopt.ImuErrors.from_datasheet(
+        gyro_arw_dpsh=0.01, accel_vrw_ug_per_sqrthz=50.0, gyro_bias_instability_dph=0.01,
+        gyro_bias_tau_s=600.0, accel_bias_instability_ug=20.0, gyro_rrw_dph_per_sqrth=0.01,
+        accel_rrw_ug_per_sqrth=30.0,
+    )  # fmt: skip
+    law, grid = laws.get("none"), (2.0, 3, 300, "held")  # dt, saves, steps per save: NOISE_KW's
+    _, var, pos_cov = _noise_covariance(law, errors, M, jnp.eye(3), *grid)
+    _, var_all, pos_cov_all = _noise_covariance(law, errors, M, jnp.ones((1, 3)), *grid)
+    assert np.all(np.asarray(var)[:, -1, :2] > 0.0)  # every source drives the tilt
+    np.testing.assert_allclose(np.sum(np.asarray(var), axis=0), np.asarray(var_all)[0], rtol=1e-12, atol=0.0)
+    scale = np.max(np.asarray(pos_cov_all))  # cross terms that nearly cancel: relative to the variances
+    np.testing.assert_allclose(np.sum(np.asarray(pos_cov), axis=0), np.asarray(pos_cov_all)[0],
+                               rtol=1e-12, atol=1e-12 * scale)  # fmt: skip
 
 
 def test_no_retrace_for_new_coefficient_values():

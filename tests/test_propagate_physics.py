@@ -164,6 +164,10 @@ def test_covariance_terms_add_up_and_rotation_reduces_bias_term():
     for c in cov.values():
         total = sum(np.asarray(v) ** 2 for v in c.term_horizontal_rms_m.values())
         np.testing.assert_allclose(total, np.asarray(c.horizontal_rms_m) ** 2, rtol=1e-9, atol=1e-18)
-        assert set(c.term_horizontal_rms_m) == set(DETERMINISTIC) | {"noise"}
+        assert set(c.term_horizontal_rms_m) == set(DETERMINISTIC) | {
+            "white_noise",
+            "bias_instability",
+            "rate_random_walk",
+        }
     bias = {k: float(c.term_horizontal_rms_m["gyro_bias_rps"][-1]) for k, c in cov.items()}
     assert bias["none"] > 20.0 * bias["2axis-16pos"]
