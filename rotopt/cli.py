@@ -1,28 +1,45 @@
 """The ``rotopt`` command line.
 
-``rotopt compare`` evaluates library rotation laws for one sensor grade on a fixed base and
-writes, into ``--out`` (default ``./rotopt-out/compare/``):
+``rotopt compare`` evaluates library rotation laws for one sensor prior (a grade, ``--grade``,
+or 1-sigma datasheet values from a TOML file, ``--imu-file``) on a fixed base or a ship
+(``--motion``) and writes, into ``--out`` (default ``./rotopt-out/compare/``):
 
-* ``summary.json``: ``{"config": {...}, "laws": [row, ...]}``; each row has ``law``,
+* ``summary.json``: ``{"config": {...}, "laws": [row, ...]}``; ``config`` holds the prior
+  (``{"source", "name", ...}``), the motion and the time grid; each row has ``law``,
   ``description``, ``final_rms_m``, ``final_rms_nmi``, ``rms_nmi_per_h``,
   ``improvement_over_none``, ``sample_final_error_m``, ``top_terms`` (the three largest
-  ``{"term", "rms_m"}`` of :attr:`rotopt.propagate.CovarianceResult.term_horizontal_rms_m`)
-  and ``heading_oscillation_arcsec`` (see ``heading_error.png`` below).
+  ``{"term", "rms_m"}`` of :attr:`rotopt.propagate.CovarianceResult.term_horizontal_rms_m`:
+  deterministic coefficient fields and the noise sources ``white_noise``,
+  ``bias_instability``, ``rate_random_walk``) and ``heading_oscillation_arcsec`` (see
+  ``heading_error.png`` below).
 * ``summary.md``: the same as a markdown table (also printed to stdout).
-* ``position_error.png`` and ``term_budget.png``.
+* ``position_error.png``: the expected RMS horizontal error of every law, then one panel per
+  law with its RMS, the 5-95 % band of the horizontal error magnitude (quantiles of the
+  Gaussian with the law's East/North covariance,
+  :func:`rotopt.report.horizontal_error_quantiles`) and the sampled realization.
+* ``term_budget.png``: per law, each term's share of the final-time error variance.
 * ``projected_errors.png``: gyro and accelerometer errors projected to body axes,
   ``C_s^b(t) dw^s`` and ``C_s^b(t) df^s``, over one rotation cycle for the laws ``none``,
-  ``2axis-16pos`` and ``1axis-reversal`` with the review's Fig. 3 sensor errors;
-  ``projected_integrals.png``: their running time integrals (the review's Fig. 4b).
-* ``heading_error.png``: heading error (``+phi_U``) of the sampled realization per law; the
-  rows' ``heading_oscillation_arcsec`` is its peak-to-peak about a straight-line fit over the
-  last 2 h (:func:`rotopt.report.heading_oscillation_arcsec`).
+  ``2axis-16pos`` and ``1axis-reversal`` with the review's Fig. 3 sensor errors, on a fixed
+  base whatever ``--motion`` is; ``projected_integrals.png``: their running time integrals
+  (the review's Fig. 4b).
+* ``heading_error.png``: heading error (``+phi_U``) of the sampled realization per law, saved
+  every :data:`HEADING_DT_S` (10 s, so that the 124 s cycle of ``1axis-reversal`` is
+  resolved), with a zoom on the last 30 min; the rows' ``heading_oscillation_arcsec`` is
+  its peak-to-peak about a straight-line fit over the last 2 h
+  (:func:`rotopt.report.heading_oscillation_arcsec`).
 * ``laws/<name>.json``: one cache record per completed law (its ``key`` says what it was
-  computed for); a rerun with the same settings loads it instead of recomputing.
+  computed for: prior and its values, motion, grid, seed); a rerun with the same settings
+  loads it instead of recomputing. A record holds the series on the 60 s grid (``t_s``,
+  ``horizontal_rms_m``, ``horizontal_cov_m2``, ``horizontal_band_m`` at the quantiles
+  ``horizontal_band_q``, ``sample_horizontal_error_m``), the 10 s heading series
+  (``heading_t_s``, ``sample_heading_error_rad``) and ``term_final_rms_m``.
 
-The expected error is the exact linear covariance of the grade's prior
-(:func:`rotopt.covariance`); the sampled realization is one draw of the prior
-(``prior.sample``) plus one noise realization, the same draw (set by ``--seed``) for every law.
+The expected error is the exact linear covariance of the prior (:func:`rotopt.covariance`);
+the sampled realization is one draw of the prior (``prior.sample``) plus one noise realization,
+the same draw (set by ``--seed``) for every law. A ``--imu-file`` prior is
+``ImuPrior(name=<file stem>, std=ImuErrors.from_datasheet(**values))``: the same keys as
+``rotopt simulate --imu-file``, each a 1-sigma (correlation times as they are).
 
 ``rotopt simulate`` runs one law, one IMU and one motion through one engine (``linear``:
 :func:`rotopt.propagate`; ``nonlinear``: :func:`rotopt.strapdown.simulate`) and writes, into
@@ -55,6 +72,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import numpy as np
 from tqdm import tqdm
@@ -65,6 +83,8 @@ from rotopt.kinematics import kinematics
 from rotopt.strapdown import simulate as simulate_nonlinear
 
 SAVE_DT_S = 60.0
+HEADING_DT_S = 10.0  # compare: spacing of the sampled heading error (the shortest cycle is 124 s)
+BAND_Q = (0.05, 0.95)  # compare: quantiles of the horizontal error magnitude drawn around the RMS
 BASELINE = "none"
 DATASHEET_KEYS = tuple(inspect.signature(imu.ImuErrors.from_datasheet).parameters)
 _ARCSEC_PER_RAD = 180.0 / math.pi * 3600.0
@@ -119,23 +139,43 @@ def _key_value(text: str) -> tuple[str, object]:
     return key.strip(), _numbers(value.strip())
 
 
+def _add_motion_options(p: argparse.ArgumentParser) -> None:
+    """The motion options shared by ``compare`` and ``simulate`` (checked by :func:`_check_motion`)."""
+    p.add_argument("--motion", choices=("stationary", "ship"), default="stationary",
+                   help="fixed base, or a ship at constant speed with rotopt.motion.Ship's default "
+                   "sea-state oscillations (default stationary)")  # fmt: skip
+    p.add_argument("--lat-deg", type=float, default=58.0, help="initial latitude, deg (default 58)")
+    p.add_argument("--lon-deg", type=float, default=0.0, help="initial longitude, deg (default 0)")
+    p.add_argument("--speed-kn", type=float, default=None, help="ship speed, knots (default 10)")
+    p.add_argument("--course-deg", type=float, default=None,
+                   help="ship course, deg clockwise from North (default 0)")  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="rotopt", description="Design and compare rotation laws of rotating SINS.")
     parser.add_argument("--version", action="version", version=f"rotopt {rotopt.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     c = sub.add_parser(
         "compare",
-        help="compare library rotation laws on a fixed base",
+        help="compare library rotation laws for one sensor prior on a fixed base or a ship",
         description="Expected horizontal position error of library rotation laws for one sensor "
-        "grade on a fixed base (exact linear covariance), plus one sampled IMU realization. "
+        "prior (a grade, or 1-sigma datasheet values from a TOML file) on a fixed base or a ship "
+        "(exact linear covariance), plus one sampled IMU realization. "
         f"The baseline law {BASELINE!r} is always included.",
     )
-    c.add_argument("--grade", choices=tuple(imu.GRADES), default="navigation", help="sensor grade prior")
-    c.add_argument("--lat-deg", type=float, default=58.0, help="latitude of the base, deg (default 58)")
+    prior = c.add_mutually_exclusive_group()
+    prior.add_argument("--grade", choices=tuple(imu.GRADES), default=None,
+                       help="sensor grade prior (default navigation)")  # fmt: skip
+    prior.add_argument("--imu-file", type=Path, default=None, metavar="TOML",
+                       help="custom prior: 1-sigma values in datasheet units, the keys of "
+                       "rotopt.ImuErrors.from_datasheet (top level or an [imu] table); unnamed "
+                       "terms are zero; named after the file")  # fmt: skip
+    _add_motion_options(c)
     c.add_argument("--hours", type=float, default=24.0, help="horizon, h, whole minutes (default 24)")
     c.add_argument("--laws", type=_law_list, default=None,
                    help=f"comma-separated library laws (default all: {','.join(laws.names())})")  # fmt: skip
-    c.add_argument("--dt-s", type=float, default=1.0, help="integration step, s (divides 60; default 1)")
+    c.add_argument("--dt-s", type=float, default=1.0,
+                   help=f"integration step, s (divides {HEADING_DT_S:g}; default 1)")  # fmt: skip
     c.add_argument("--out", type=Path, default=Path("rotopt-out/compare"), help="output folder")
     c.add_argument("--seed", type=int, default=0, help="seed of the sampled realization (default 0)")
     c.add_argument("--fresh", action="store_true", help="ignore cached per-law results")
@@ -164,14 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="seed of the grade draw and the noise (default 0)")
     s.add_argument("--noise", action=argparse.BooleanOptionalAction, default=True,
                    help="add one realization of the IMU's noise terms (default: on)")  # fmt: skip
-    s.add_argument("--motion", choices=("stationary", "ship"), default="stationary",
-                   help="fixed base, or a ship at constant speed with rotopt.motion.Ship's default "
-                   "sea-state oscillations (default stationary)")  # fmt: skip
-    s.add_argument("--lat-deg", type=float, default=58.0, help="initial latitude, deg (default 58)")
-    s.add_argument("--lon-deg", type=float, default=0.0, help="initial longitude, deg (default 0)")
-    s.add_argument("--speed-kn", type=float, default=None, help="ship speed, knots (default 10)")
-    s.add_argument("--course-deg", type=float, default=None,
-                   help="ship course, deg clockwise from North (default 0)")  # fmt: skip
+    _add_motion_options(s)
     s.add_argument("--engine", choices=("linear", "nonlinear"), default="linear",
                    help="linear error propagator or nonlinear strapdown mechanization "
                    "(default linear)")  # fmt: skip
@@ -188,19 +221,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_lat_deg(lat_deg: float) -> None:
-    if not (math.isfinite(lat_deg) and -89.0 <= lat_deg <= 89.0):
-        _fail(f"--lat-deg: latitude must be within [-89, 89] deg, got {lat_deg}")
-
-
 def _check_divides(option: str, step_s: float, save_dt_s: float, what: str = "") -> None:
     steps = save_dt_s / step_s
     if abs(steps - round(steps)) > 1e-9 * steps:
         _fail(f"--{option}: {what}must divide {save_dt_s:g} s (the output spacing), got {step_s:g} s")
 
 
+def _check_motion(args) -> None:
+    """Validate the motion options and fill in the ship's defaults."""
+    if not (math.isfinite(args.lat_deg) and -89.0 <= args.lat_deg <= 89.0):
+        _fail(f"--lat-deg: latitude must be within [-89, 89] deg, got {args.lat_deg}")
+    if not math.isfinite(args.lon_deg):
+        _fail(f"--lon-deg: longitude must be finite, deg, got {args.lon_deg}")
+    for option, value in (("speed-kn", args.speed_kn), ("course-deg", args.course_deg)):
+        if args.motion != "ship" and value is not None:
+            _fail(f"--{option}: applies to --motion ship only")
+    if args.motion == "ship":
+        args.speed_kn = 10.0 if args.speed_kn is None else args.speed_kn
+        args.course_deg = 0.0 if args.course_deg is None else args.course_deg
+        if not (math.isfinite(args.speed_kn) and args.speed_kn >= 0.0):
+            _fail(f"--speed-kn: must be a finite non-negative speed, knots, got {args.speed_kn}")
+        if not math.isfinite(args.course_deg):
+            _fail(f"--course-deg: must be finite, deg, got {args.course_deg}")
+
+
 def _check_compare(args) -> list[str]:
-    _check_lat_deg(args.lat_deg)
+    _check_motion(args)
     if not (math.isfinite(args.hours) and args.hours > 0.0):
         _fail(f"--hours: must be a positive number of hours, got {args.hours}")
     minutes = args.hours * 60.0
@@ -210,7 +256,7 @@ def _check_compare(args) -> list[str]:
         )
     if not (math.isfinite(args.dt_s) and args.dt_s > 0.0):
         _fail(f"--dt-s: must be a positive number of seconds, got {args.dt_s}")
-    _check_divides("dt-s", args.dt_s, SAVE_DT_S)
+    _check_divides("dt-s", args.dt_s, HEADING_DT_S)
     names = list(args.laws or laws.names())
     for name in names:
         laws.get(name)  # raises ValueError naming the valid laws
@@ -220,23 +266,35 @@ def _check_compare(args) -> list[str]:
 
 
 def _evaluate(name: str, prior, base, duration_s: float, dt_s: float, seed: int) -> dict:
-    """Covariance and one sampled realization of library law ``name``, as plain lists."""
+    """Covariance and one sampled realization of library law ``name``, as plain lists.
+
+    The realization is saved every :data:`HEADING_DT_S` (its heading error, so that short
+    rotation cycles are not aliased) and its horizontal error is kept every :data:`SAVE_DT_S`,
+    on the covariance's grid.
+    """
     law = laws.get(name)
     cov = rotopt.covariance(law, prior, base, duration_s=duration_s, dt_s=dt_s, save_dt_s=SAVE_DT_S)
     key_sample, key_noise = jax.random.split(jax.random.key(seed))
     run = rotopt.propagate(law, prior.sample(key_sample), base, duration_s=duration_s, dt_s=dt_s,
-                           save_dt_s=SAVE_DT_S, key=key_noise)  # fmt: skip
+                           save_dt_s=HEADING_DT_S, key=key_noise)  # fmt: skip
+    every = round(SAVE_DT_S / HEADING_DT_S)
     rms = np.asarray(cov.horizontal_rms_m)
-    sample = np.asarray(run.horizontal_error_m)
-    if not (np.all(np.isfinite(rms)) and np.all(np.isfinite(sample))):
+    cov_m2 = np.asarray(cov.horizontal_cov_m2)
+    sample = np.asarray(run.horizontal_error_m)[::every]
+    heading = np.asarray(run.attitude_error_rad[:, 2])
+    if not all(np.all(np.isfinite(x)) for x in (rms, cov_m2, sample, heading)):
         raise ValueError(f"law {name!r}: the propagation diverged (non-finite errors); try a smaller --dt-s")
     return {
         "law": name,
         "description": laws.describe(name),
         "t_s": np.asarray(cov.t_s).tolist(),
         "horizontal_rms_m": rms.tolist(),
+        "horizontal_cov_m2": cov_m2.tolist(),
+        "horizontal_band_q": list(BAND_Q),
+        "horizontal_band_m": report.horizontal_error_quantiles(cov_m2, BAND_Q).tolist(),
         "sample_horizontal_error_m": sample.tolist(),
-        "sample_heading_error_rad": np.asarray(run.attitude_error_rad[:, 2]).tolist(),
+        "heading_t_s": np.asarray(run.t_s).tolist(),
+        "sample_heading_error_rad": heading.tolist(),
         "term_final_rms_m": {k: float(v[-1]) for k, v in cov.term_horizontal_rms_m.items()},
     }
 
@@ -272,7 +330,6 @@ def _projected_sensor_errors(lat_deg: float, dt_s: float = 1.0) -> dict:
         accel_scale_ppm=100.0, gyro_axis_arcsec=180.0, accel_axis_arcsec=180.0,
     )  # fmt: skip
     base = motion.Stationary(lat_deg=lat_deg)
-    lat, _, h = base.initial_position
     built = {name: laws.get(name) for name in PROJECTED_LAWS}
     periods = [float(law.period_s) for law in built.values()]
     finite = [p for p in periods if math.isfinite(p)]
@@ -280,33 +337,63 @@ def _projected_sensor_errors(lat_deg: float, dt_s: float = 1.0) -> dict:
     t = np.arange(0.0, span + 0.5 * dt_s, dt_s)
     out = {"t_s": t, "laws": {}}
     for name, law in built.items():
-
-        def body(tt, law=law):
-            k = kinematics(base, law, tt, lat, h)
-            dw, df = errors.errors_at_s(k)
-            return k.C_sb @ dw, k.C_sb @ df
-
-        dw_b, df_b = jax.jit(jax.vmap(body))(jax.numpy.asarray(t))
+        dw_b, df_b = _body_axis_errors(law, errors, base, jax.numpy.asarray(t))
         out["laws"][name] = {"gyro_dph": np.asarray(dw_b) / _DPH, "accel_mps2": np.asarray(df_b)}
     return out
 
 
+@eqx.filter_jit
+def _body_axis_errors(law, errors, base, t_s):
+    """``C_s^b dw^s`` and ``C_s^b df^s`` at the times ``t_s`` on a fixed base (one compilation per
+    law family, reused by later runs in the same process)."""
+    lat, _, h = base.initial_position
+
+    def body(tt):
+        k = kinematics(base, law, tt, lat, h)
+        dw, df = errors.errors_at_s(k)
+        return k.C_sb @ dw, k.C_sb @ df
+
+    return jax.vmap(body)(t_s)
+
+
+def _build_prior(args):
+    """The prior to compare under, its config record and a label: a grade, or the 1-sigma
+    datasheet values of ``--imu-file`` (a prior named after the file)."""
+    if args.imu_file is None:
+        name = args.grade or "navigation"
+        return imu.grade(name), {"source": "--grade", "name": name}, f"{name} grade"
+    where = f"--imu-file {args.imu_file}"
+    coefficients = _toml_coefficients(args.imu_file)
+    std = _datasheet_imu(coefficients, where)
+    for key, value in coefficients.items():
+        if not key.endswith("_tau_s") and np.any(np.asarray(value, dtype=float) < 0.0):
+            _fail(f"{where} {key}: a 1-sigma value must be non-negative, got {value!r}")
+    name = args.imu_file.stem
+    record = {
+        "source": "--imu-file",
+        "name": name,
+        "file": str(args.imu_file),
+        "datasheet_1sigma": coefficients,
+    }
+    return imu.ImuPrior(name=name, std=std), record, f"prior {name!r} ({args.imu_file.name})"
+
+
 def compare(args) -> int:
     names = _check_compare(args)
-    prior = imu.grade(args.grade)
-    base = motion.Stationary(lat_deg=args.lat_deg)
+    prior, prior_record, prior_label = _build_prior(args)
+    base, motion_record, motion_label = _build_motion(args)
     duration_s = round(args.hours * 60.0) * 60.0
     config = {
-        "grade": args.grade,
-        "lat_deg": args.lat_deg,
+        "prior": prior_record,
+        "motion": motion_record,
         "hours": args.hours,
         "dt_s": args.dt_s,
         "save_dt_s": SAVE_DT_S,
+        "heading_save_dt_s": HEADING_DT_S,
         "seed": args.seed,
-        "motion": "stationary",
         "vertical": "held",
         "rotopt_version": rotopt.__version__,
-        "record_version": 2,  # records hold sample_heading_error_rad
+        "record_version": 3,  # records hold horizontal_cov_m2, the band and a 10 s heading series
     }
     out = Path(args.out)
     cache = out / "laws"
@@ -322,7 +409,7 @@ def compare(args) -> int:
 
     rows = report.summarize(records, args.hours, baseline=BASELINE)
     table = report.markdown_table(rows, args.hours)
-    where = f"{args.grade} grade, fixed base at {args.lat_deg:g}° lat, {args.hours:g} h"
+    where = f"{prior_label}, {motion_label}, {args.hours:g} h"
     report.write_json(out / "summary.json", {"config": {**config, "laws": names}, "laws": rows})
     report.write_text(out / "summary.md", f"# rotopt compare: {where}\n\n{table}")
     plots.position_error(records, out / "position_error.png", f"Horizontal position error: {where}")
@@ -339,7 +426,8 @@ def compare(args) -> int:
     print(table, end="")
     print(
         f"rotopt: wrote {out}/summary.json, summary.md, position_error.png, term_budget.png, "
-        "projected_errors.png, projected_integrals.png, heading_error.png", file=sys.stderr
+        "projected_errors.png, projected_integrals.png, heading_error.png",
+        file=sys.stderr,
     )
     return 0
 
@@ -353,19 +441,7 @@ def _positive(option: str, value: float, unit: str) -> float:
 def _check_simulate(args) -> float:
     """Validate the options that set the time grid and the motion, and fill in the defaults of
     the options that belong to one engine or one motion; returns the horizon, s."""
-    _check_lat_deg(args.lat_deg)
-    if not math.isfinite(args.lon_deg):
-        _fail(f"--lon-deg: longitude must be finite, deg, got {args.lon_deg}")
-    for option, value in (("speed-kn", args.speed_kn), ("course-deg", args.course_deg)):
-        if args.motion != "ship" and value is not None:
-            _fail(f"--{option}: applies to --motion ship only")
-    if args.motion == "ship":
-        args.speed_kn = 10.0 if args.speed_kn is None else args.speed_kn
-        args.course_deg = 0.0 if args.course_deg is None else args.course_deg
-        if not (math.isfinite(args.speed_kn) and args.speed_kn >= 0.0):
-            _fail(f"--speed-kn: must be a finite non-negative speed, knots, got {args.speed_kn}")
-        if not math.isfinite(args.course_deg):
-            _fail(f"--course-deg: must be finite, deg, got {args.course_deg}")
+    _check_motion(args)
     hours = _positive("hours", args.hours, "hours")
     save_dt_s = _positive("save-dt-s", args.save_dt_s, "seconds")
     saves = hours * 3600.0 / save_dt_s

@@ -11,6 +11,8 @@ import numpy as np
 from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 from rotopt.report import NMI_M, atomic_path, term_label
 
@@ -29,31 +31,57 @@ def _colors(n: int):
 
 
 def position_error(records: Sequence[Mapping], path, title: str) -> None:
-    """Horizontal error vs time, log y: expected RMS (top) and one sampled realization (bottom)."""
-    fig = Figure(figsize=(10.0, 8.5), layout="constrained")
-    ax_rms, ax_sample = fig.subplots(2, 1, sharex=True, sharey=True)
+    """Horizontal error vs time, log y, on one scale throughout: the expected RMS of every law
+    (top, for comparison), then one panel per law with its RMS, a band between the quantiles
+    ``horizontal_band_q`` (5 %, 95 %) of the horizontal error magnitude
+    (``horizontal_band_m`` ``(N, 2)`` of the records, see
+    :func:`rotopt.report.horizontal_error_quantiles`) and the sampled realization (dashed).
+
+    Overlaid, ten such bands would hide one another, hence one panel per law.
+    """
+    n = len(records)
+    cols = 2 if n > 1 else 1
+    rows = -(-n // cols)
+    fig = Figure(figsize=(11.0, 3.6 + 1.75 * rows), layout="constrained")
+    grid = fig.add_gridspec(rows + 1, cols, height_ratios=[2.0] + [1.0] * rows)
+    ax_all = fig.add_subplot(grid[0, :])
+    axes = [fig.add_subplot(grid[1 + i // cols, i % cols], sharex=ax_all, sharey=ax_all) for i in range(n)]
     top = 0.0
-    for r, color in zip(records, _colors(len(records))):
+    lo_q, hi_q = (100.0 * q for q in records[0]["horizontal_band_q"])
+    for ax, r, color in zip(axes, records, _colors(n)):
         t_h = np.asarray(r["t_s"])[1:] / 3600.0
         rms = np.asarray(r["horizontal_rms_m"])[1:]
+        band = np.asarray(r["horizontal_band_m"])[1:]
         sample = np.asarray(r["sample_horizontal_error_m"])[1:]
-        ax_rms.plot(t_h, rms, color=color, lw=1.6, label=r["law"])
-        ax_sample.plot(t_h, np.where(sample > 0.0, sample, np.nan), color=color, lw=1.0, ls="--",
-                       label=r["law"])  # fmt: skip
-        top = max(top, float(np.nanmax(rms)), float(np.nanmax(sample)))
-    ax_rms.set_yscale("log")
+        ax_all.plot(t_h, rms, color=color, lw=1.6, label=r["law"])
+        ax.fill_between(t_h, band[:, 0], band[:, 1], color=color, alpha=0.25, lw=0.0)
+        ax.plot(t_h, rms, color=color, lw=1.5)
+        ax.plot(t_h, np.where(sample > 0.0, sample, np.nan), color="0.15", lw=0.9, ls="--")
+        ax.text(0.01, 0.94, r["law"], transform=ax.transAxes, va="top", fontsize=9, fontweight="bold")
+        top = max(top, float(np.nanmax(band)), float(np.nanmax(sample)))
+    ax_all.set_yscale("log")
     # Keep four decades below the largest error: the first minutes say little about a law.
-    ax_rms.set_ylim(bottom=max(ax_rms.get_ylim()[0], top / 1e4))
-    ax_rms.set_xlim(0.0, float(np.asarray(records[0]["t_s"])[-1]) / 3600.0)
-    ax_rms.set_title("expected RMS of the grade (linear covariance)", fontsize=10)
-    ax_sample.set_title("one sampled IMU with noise (the same draw for every law)", fontsize=10)
-    ax_sample.set_xlabel("time, h")
-    for ax in (ax_rms, ax_sample):
-        ax.set_ylabel("horizontal position error, m")
+    ax_all.set_ylim(bottom=max(ax_all.get_ylim()[0], top / 1e4), top=top * 1.5)
+    ax_all.set_xlim(0.0, float(np.asarray(records[0]["t_s"])[-1]) / 3600.0)
+    ax_all.set_title("expected RMS of the prior (linear covariance), every law", fontsize=10)
+    ax_all.set_ylabel("horizontal position error, m")
+    ax_all.set_xlabel("time, h")
+    ax_all.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="law")
+    for i, ax in enumerate(axes):
+        if i % cols == 0:
+            ax.set_ylabel("m")
+        if i >= n - cols:
+            ax.set_xlabel("time, h")
+        else:
+            ax.tick_params(labelbottom=False)
+    for ax in (ax_all, *axes):
         ax.grid(True, which="major", alpha=0.4)
-        ax.grid(True, which="minor", alpha=0.15)
-    handles, labels = ax_rms.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside right center", fontsize=9, title="law")
+        ax.grid(True, which="minor", alpha=0.12)
+    key = [Patch(color="0.5", alpha=0.35, lw=0.0), Line2D([], [], color="0.5", lw=1.5),
+           Line2D([], [], color="0.15", lw=0.9, ls="--")]  # fmt: skip
+    fig.legend(key, [f"{lo_q:g}-{hi_q:g} % range of the horizontal error", "expected RMS",
+                     "one sampled IMU with noise (the same draw for every law)"],
+               loc="outside lower center", ncols=3, fontsize=8, title="per-law panels")  # fmt: skip
     fig.suptitle(title)
     _save(fig, path)
 
@@ -100,7 +128,7 @@ def term_budget(records: Sequence[Mapping], path, title: str, min_share: float =
                   "(right: total RMS, m)")  # fmt: skip
     ax.set_ylabel("rotation law")
     ax.set_title(title)
-    ax.legend(loc="center left", bbox_to_anchor=(1.12, 0.5), fontsize=8, title="error term")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right center", fontsize=8, title="error term")
     _save(fig, path)
 
 
@@ -182,26 +210,43 @@ def projected_errors(series: Mapping, path, title: str, integrated: bool = False
     _save(fig, path)
 
 
+HEADING_ZOOM_S = 1800.0  # heading figure: the right-hand panels show the last 30 min
+
+
 def heading_error(records: Sequence[Mapping], path, title: str) -> None:
-    """Heading error (``+phi_U`` of the sampled realization, arcsec) vs hours, one panel per law
-    (each law on its own scale, so the oscillation at the rotation frequency shows).
+    """Heading error (``+phi_U`` of the sampled realization, arcsec, at the times
+    ``heading_t_s``) vs time, one row per law (each law on its own scale, so the oscillation
+    at the rotation frequency shows): the whole run in hours, and on the right its last
+    :data:`HEADING_ZOOM_S` in minutes, where a cycle of a few minutes is resolved.
 
     Records without ``sample_heading_error_rad`` are left out; nothing is written if none has it.
     """
     records = [r for r in records if "sample_heading_error_rad" in r]
     if not records:
         return
-    fig = Figure(figsize=(10.0, 1.0 + 1.9 * len(records)), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(len(records), 1, sharex=True, squeeze=False)[:, 0])
-    for ax, r, color in zip(axes, records, _colors(len(records))):
-        t_h = np.asarray(r["t_s"], dtype=float) / 3600.0
+    fig = Figure(figsize=(12.0, 1.0 + 1.9 * len(records)), layout="constrained")
+    axes = fig.subplots(len(records), 2, squeeze=False, gridspec_kw={"width_ratios": [3.2, 1.0]})
+    end_s = float(np.asarray(records[0]["heading_t_s"])[-1])
+    zoom_s = min(HEADING_ZOOM_S, end_s)
+    for (ax, ax_zoom), r, color in zip(axes, records, _colors(len(records))):
+        t_s = np.asarray(r["heading_t_s"], dtype=float)
         psi = np.asarray(r["sample_heading_error_rad"], dtype=float) * (180.0 / np.pi * 3600.0)
-        ax.plot(t_h, psi, color=color, lw=1.0, label=r["law"])
-        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.plot(t_s / 3600.0, psi, color=color, lw=1.0, label=r["law"])
+        last = t_s >= t_s[-1] - zoom_s - 1e-9
+        ax_zoom.plot(t_s[last] / 60.0, psi[last], color=color, lw=1.0, marker=".", ms=2.0)
+        ax.axhline(0.0, color="0.6", lw=0.6)  # not in the zoom: it would squash the oscillation
         ax.grid(True, alpha=0.4)
+        ax_zoom.grid(True, alpha=0.4)
         ax.set_ylabel("heading error,\narcsec")
         ax.legend(loc="upper left", fontsize=8)
-    axes[-1].set_xlabel("time, h")
-    axes[-1].set_xlim(0.0, float(np.asarray(records[0]["t_s"])[-1]) / 3600.0)
+    for col in range(2):
+        for ax in axes[:-1, col]:
+            ax.sharex(axes[-1, col])
+            ax.tick_params(labelbottom=False)
+    axes[-1, 0].set_xlabel("time, h")
+    axes[-1, 0].set_xlim(0.0, end_s / 3600.0)
+    axes[-1, 1].set_xlabel("time, min")
+    axes[-1, 1].set_xlim((end_s - zoom_s) / 60.0, end_s / 60.0)
+    axes[0, 1].set_title(f"last {zoom_s / 60.0:g} min (a dot per saved sample)", fontsize=9)
     fig.suptitle(title)
     _save(fig, path)

@@ -12,6 +12,8 @@ import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+import numpy as np
+
 NMI_M = 1852.0  # one international nautical mile, m
 HEADING_WINDOW_S = 7200.0  # heading oscillation: over the last 2 h of the sampled run
 _ARCSEC_PER_RAD = 180.0 / math.pi * 3600.0
@@ -56,9 +58,73 @@ def read_json(path):
         return None
 
 
-def term_label(field: str) -> str:
-    """Short display name of an error term: the ImuErrors field without its unit suffix."""
-    return _UNIT_SUFFIX.sub("", field)
+_NOISE_LABELS = {
+    "white_noise": "white noise (ARW, VRW)",
+    "bias_instability": "bias instability (Gauss-Markov)",
+    "rate_random_walk": "rate random walk",
+}
+
+
+def term_label(term: str) -> str:
+    """Short display name of an error budget term: a deterministic ImuErrors field without its
+    unit suffix, or the description of a noise source of
+    :data:`rotopt.propagate.NOISE_TERMS`."""
+    return _NOISE_LABELS.get(term) or _UNIT_SUFFIX.sub("", term)
+
+
+_QUANTILE_NODES = 1024  # angles: 4e-10 relative at a rank-one covariance's 5 % quantile
+_QUANTILE_STEPS = 60  # at most; a rank-one covariance takes the most
+_QUANTILE_RTOL = 1e-13
+
+
+def horizontal_error_quantiles(cov_m2, q):
+    """Quantiles of the horizontal error magnitude ``|(dE, dN)|`` of a zero-mean Gaussian.
+
+    Args:
+        cov_m2: ``(..., 2, 2)`` East/North covariances, m^2 (positive semi-definite).
+        q: ``(Q,)`` probabilities in ``(0, 1)``, or a scalar.
+
+    Returns:
+        ``(..., Q)`` quantiles, m (``(...)`` for a scalar ``q``).
+
+    With the eigenvalues ``l1 >= l2`` of the covariance and a standard normal vector in polar
+    form, ``|x|^2 = rho^2 (l1 cos^2 a + l2 sin^2 a)``, where ``rho^2`` is chi-square with two
+    degrees of freedom and independent of the uniform angle ``a``. Hence
+    ``P(|x| <= r) = 1 - mean over a of exp(-r^2 / (2 (l1 cos^2 a + l2 sin^2 a)))``: the mean is
+    the midpoint rule on a fixed grid of angles (spectrally accurate for this smooth periodic
+    integrand, a singular covariance included), and the quantile is its root by Newton steps
+    kept inside a bisection bracket that starts at ``[0, Rayleigh quantile of l1]``, until
+    they move it by less than 1e-13 relative.
+    Deterministic: no sampling.
+    """
+    cov = np.asarray(cov_m2, dtype=float)
+    if cov.shape[-2:] != (2, 2):
+        raise ValueError(f"cov_m2: expected shape (..., 2, 2), got {cov.shape}")
+    probs = np.asarray(q, dtype=float)
+    if probs.ndim > 1 or not np.all((probs > 0.0) & (probs < 1.0)):
+        raise ValueError(f"q: expected probabilities within (0, 1), a scalar or a 1-d list, got {q}")
+    lam = np.clip(np.linalg.eigvalsh(0.5 * (cov + np.swapaxes(cov, -1, -2))), 0.0, None)  # ascending
+    a = np.pi * (np.arange(_QUANTILE_NODES) + 0.5) / _QUANTILE_NODES  # the integrand has period pi
+    b = (lam[..., 1:] * np.cos(a) ** 2 + lam[..., :1] * np.sin(a) ** 2)[..., None, :]  # (..., 1, nodes)
+    p = np.atleast_1d(probs)
+    lo = np.zeros(lam.shape[:-1] + p.shape)
+    hi = np.sqrt(lam[..., 1:] * -2.0 * np.log1p(-p))  # (..., Q): the bound, where cdf >= p
+    r = hi
+    with np.errstate(divide="ignore", invalid="ignore"):  # b = 0 gives exp(-inf) = 0
+        for _ in range(_QUANTILE_STEPS):
+            e = np.exp(-(r[..., None] ** 2) / (2.0 * b))
+            f = 1.0 - np.mean(e, axis=-1) - p
+            slope = np.mean(np.where(b > 0.0, r[..., None] / b * e, 0.0), axis=-1)
+            lo, hi = np.where(f < 0.0, r, lo), np.where(f < 0.0, hi, r)
+            step = r - f / slope
+            inside = (step > lo) & (step < hi)  # else bisect
+            r_next = np.where(inside, step, 0.5 * (lo + hi))
+            done = np.all(np.abs(r_next - r) <= _QUANTILE_RTOL * r)
+            r = r_next
+            if done:
+                break
+    out = np.where(hi > 0.0, r, 0.0)
+    return out if probs.ndim else out[..., 0]
 
 
 def heading_oscillation_arcsec(t_s, heading_error_rad, window_s: float = HEADING_WINDOW_S):
@@ -85,10 +151,11 @@ def summarize(records: Sequence[Mapping], hours: float, baseline: str = "none") 
     """Summary rows of per-law records (see :mod:`rotopt.cli`), in the records' order.
 
     Each record needs ``law``, ``description``, ``horizontal_rms_m`` (series),
-    ``sample_horizontal_error_m`` (series) and ``term_final_rms_m`` (field -> m).
+    ``sample_horizontal_error_m`` (series) and ``term_final_rms_m`` (term -> m).
     ``improvement_over_none`` is the baseline's final RMS over the law's (``None`` without a
     baseline record). ``heading_oscillation_arcsec`` is :func:`heading_oscillation_arcsec` of
-    the record's ``sample_heading_error_rad`` (``None`` without one).
+    the record's ``sample_heading_error_rad`` at its times ``heading_t_s`` (``None`` without
+    them).
     """
     base = next((r for r in records if r["law"] == baseline), None)
     base_rms = base["horizontal_rms_m"][-1] if base is not None else None
@@ -107,7 +174,7 @@ def summarize(records: Sequence[Mapping], hours: float, baseline: str = "none") 
                 "sample_final_error_m": float(r["sample_horizontal_error_m"][-1]),
                 "top_terms": [{"term": k, "rms_m": float(v)} for k, v in terms[:3]],
                 "heading_oscillation_arcsec": (
-                    heading_oscillation_arcsec(r["t_s"], r["sample_heading_error_rad"])
+                    heading_oscillation_arcsec(r["heading_t_s"], r["sample_heading_error_rad"])
                     if "sample_heading_error_rad" in r
                     else None
                 ),

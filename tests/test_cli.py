@@ -5,9 +5,11 @@ import json
 import math
 from pathlib import Path
 
+import jax
+import numpy as np
 import pytest
 
-from rotopt import cli, report
+from rotopt import cli, imu, motion, report
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["--hours", "0.5", "--dt-s", "2"]
@@ -42,7 +44,8 @@ def test_compare_writes_summary_and_figures(compared, capsys):
     assert (out / "position_error.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["config"]["grade"] == "navigation"
+    assert summary["config"]["prior"] == {"source": "--grade", "name": "navigation"}
+    assert summary["config"]["motion"]["kind"] == "stationary"
     assert summary["config"]["laws"] == ["none", "1axis-4pos"]
     rows = {r["law"]: r for r in summary["laws"]}
     assert set(rows) == {"none", "1axis-4pos"}
@@ -62,6 +65,7 @@ def test_compare_writes_summary_and_figures(compared, capsys):
 
     md = (out / "summary.md").read_text()
     assert "| 1axis-4pos |" in md and "| none |" in md
+    assert md.startswith("# rotopt compare: navigation grade, fixed base at 58° lat, 0.5 h")
 
 
 @pytest.mark.slow
@@ -80,32 +84,98 @@ def test_compare_recomputes_when_fresh_or_settings_change(tmp_path, monkeypatch,
     """The cache key holds the settings: another seed or ``--fresh`` recomputes."""
     calls = []
 
+    monkeypatch.setattr(cli, "_evaluate", _fake_evaluate(calls))
+    args = ["compare", "--hours", "0.1", "--laws", "none", "--out", str(tmp_path)]
+    assert cli.main(args) == 0
+    assert cli.main(args) == 0
+    assert [c[:2] for c in calls] == [("none", 0)]
+    assert cli.main([*args, "--seed", "3"]) == 0
+    assert cli.main([*args, "--seed", "3", "--fresh"]) == 0
+    assert [c[:2] for c in calls] == [("none", 0), ("none", 3), ("none", 3)]
+    # A truncated cache file (an interrupted write elsewhere) is recomputed, not an error.
+    (tmp_path / "laws" / "none.json").write_text("{")
+    assert cli.main([*args, "--seed", "3"]) == 0
+    assert len(calls) == 4
+    row = json.loads((tmp_path / "summary.json").read_text())["laws"][0]
+    assert [t["term"] for t in row["top_terms"]] == ["gyro_bias_rps", "accel_bias_mps2", "white_noise"]
+    assert "white noise" in (tmp_path / "summary.md").read_text()  # the human label of the term
+
+
+def _fake_evaluate(calls):
+    """A stand-in for ``cli._evaluate`` that records its arguments and returns a tiny record."""
+
     def fake(name, prior, base, duration_s, dt_s, seed):
-        calls.append((name, seed))
+        calls.append((name, seed, prior, base))
         n = round(duration_s / 60.0) + 1
         return {
             "law": name,
             "description": "fake",
             "t_s": [60.0 * i for i in range(n)],
             "horizontal_rms_m": [1.0 + i for i in range(n)],
+            "horizontal_band_q": [0.05, 0.95],
+            "horizontal_band_m": [[0.5 + i, 2.0 + i] for i in range(n)],
             "sample_horizontal_error_m": [2.0 + i for i in range(n)],
-            "term_final_rms_m": {"gyro_bias_rps": 3.0, "noise": 1.0, "accel_bias_mps2": 2.0},
+            "term_final_rms_m": {"gyro_bias_rps": 3.0, "white_noise": 1.0, "accel_bias_mps2": 2.0},
         }
 
-    monkeypatch.setattr(cli, "_evaluate", fake)
+    return fake
+
+
+def test_compare_motion_and_prior_options(tmp_path, monkeypatch):
+    """``--motion ship`` and ``--imu-file`` reach the evaluation, the cache key and the titles."""
+    calls = []
+    monkeypatch.setattr(cli, "_evaluate", _fake_evaluate(calls))
+    for figure in ("position_error", "term_budget", "projected_errors", "heading_error"):
+        monkeypatch.setattr(cli.plots, figure, lambda *args, **kwargs: None)  # drawn in other tests
+    monkeypatch.setattr(cli, "_projected_sensor_errors", lambda lat_deg: None)
     args = ["compare", "--hours", "0.1", "--laws", "none", "--out", str(tmp_path)]
-    assert cli.main(args) == 0
-    assert cli.main(args) == 0
-    assert calls == [("none", 0)]
-    assert cli.main([*args, "--seed", "3"]) == 0
-    assert cli.main([*args, "--seed", "3", "--fresh"]) == 0
-    assert calls == [("none", 0), ("none", 3), ("none", 3)]
-    # A truncated cache file (an interrupted write elsewhere) is recomputed, not an error.
-    (tmp_path / "laws" / "none.json").write_text("{")
-    assert cli.main([*args, "--seed", "3"]) == 0
-    assert len(calls) == 4
-    row = json.loads((tmp_path / "summary.json").read_text())["laws"][0]
-    assert [t["term"] for t in row["top_terms"]] == ["gyro_bias_rps", "accel_bias_mps2", "noise"]
+    ship = ["--motion", "ship", "--speed-kn", "12", "--course-deg", "45", "--lat-deg", "40"]
+    assert cli.main([*args, *ship]) == 0
+    base = calls[-1][3]
+    assert isinstance(base, motion.Ship)
+    assert float(base.speed_mps) == pytest.approx(12.0 * 1852.0 / 3600.0)
+    assert float(base.course_rad) == pytest.approx(math.radians(45.0))
+    assert float(base.lat_rad) == pytest.approx(math.radians(40.0))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["config"]["motion"]["kind"] == "ship" and summary["config"]["motion"]["speed_kn"] == 12.0
+    assert "ship 12 kn, course 45°" in (tmp_path / "summary.md").read_text().splitlines()[0]
+    assert cli.main([*args, *ship]) == 0 and len(calls) == 1  # cached
+    assert cli.main([*args, *ship[:-2]]) == 0 and len(calls) == 2  # another latitude
+    assert cli.main(args) == 0 and len(calls) == 3  # a fixed base is another key
+    assert isinstance(calls[-1][3], motion.Stationary)
+    assert "fixed base at 58° lat" in (tmp_path / "summary.md").read_text().splitlines()[0]
+
+    # A TOML of the tactical grade's 1-sigma values is the tactical prior, named after the file.
+    toml = tmp_path / "tactical-copy.toml"
+    toml.write_text("[imu]\n" + "".join(f"{k} = {v!r}\n" for k, v in imu.GRADES["tactical"].items()))
+    assert cli.main([*args, "--imu-file", str(toml)]) == 0 and len(calls) == 4
+    prior = calls[-1][2]
+    assert isinstance(prior, imu.ImuPrior) and prior.name == "tactical-copy"
+    for got, want in zip(jax.tree.leaves(prior.std), jax.tree.leaves(imu.grade("tactical").std)):
+        np.testing.assert_allclose(got, want, rtol=1e-15, atol=0.0)
+    config = json.loads((tmp_path / "summary.json").read_text())["config"]
+    assert config["prior"]["name"] == "tactical-copy" and config["prior"]["source"] == "--imu-file"
+    assert "tactical-copy" in (tmp_path / "summary.md").read_text().splitlines()[0]
+    assert cli.main([*args, "--imu-file", str(toml)]) == 0 and len(calls) == 4  # cached
+    toml.write_text("gyro_bias_dph = 0.5\n")  # the values are in the key, not only the file name
+    assert cli.main([*args, "--imu-file", str(toml)]) == 0 and len(calls) == 5
+    assert cli.main([*args, "--grade", "tactical"]) == 0 and len(calls) == 6
+
+
+@pytest.mark.parametrize(
+    "toml, fragment",
+    [
+        ("gyro_bias_dph = -0.01\n", "non-negative"),
+        ("gyro_bias_dph = [0.01, 0.02]\n", "gyro_bias_dph"),
+        ("spin_dph = 1\n", "spin_dph"),
+        ("gyro_bias_dph = \n", "not valid TOML"),
+    ],
+)
+def test_compare_bad_imu_file_exits_2(toml, fragment, tmp_path, expect_cli_error):
+    path = tmp_path / "prior.toml"
+    path.write_text(toml)
+    expect_cli_error(["compare", "--imu-file", str(path), "--out", str(tmp_path)], fragment)
+    assert not (tmp_path / "summary.json").exists()
 
 
 @pytest.mark.parametrize(
@@ -122,6 +192,13 @@ def test_compare_recomputes_when_fresh_or_settings_change(tmp_path, monkeypatch,
         (["compare", "--lat-deg", "-90"], "--lat-deg"),
         (["compare", "--dt-s", "0"], "--dt-s"),
         (["compare", "--dt-s", "7"], "--dt-s"),
+        (["compare", "--dt-s", "4"], "--dt-s"),  # divides 60 s but not the 10 s heading spacing
+        (["compare", "--motion", "boat"], "boat"),
+        (["compare", "--speed-kn", "12"], "--speed-kn"),
+        (["compare", "--motion", "ship", "--speed-kn", "-1"], "--speed-kn"),
+        (["compare", "--motion", "ship", "--course-deg", "nan"], "--course-deg"),
+        (["compare", "--grade", "mems", "--imu-file", "x.toml"], "--imu-file"),
+        (["compare", "--imu-file", "missing.toml"], "missing.toml"),
         (["compare", "--seed", "x"], "--seed"),
         (["frobnicate"], "frobnicate"),
         ([], "command"),

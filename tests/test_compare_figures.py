@@ -2,34 +2,121 @@
 
 import json
 import math
+from statistics import NormalDist
 
+import jax
 import numpy as np
 import pytest
 
-from rotopt import cli, report
+import rotopt
+from rotopt import cli, imu, laws, motion, report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 FIGURES = ("projected_errors.png", "projected_integrals.png", "heading_error.png")
 
 
+# A custom prior whose sampled IMU has one error that shows at 1axis-reversal's 124 s cycle:
+# the heading error of a gyro asymmetry, 3 arcsec peak-to-peak about its drift in 0.5 h.
+ASYMMETRY_TOML = "[imu]\ngyro_asymmetry_ppm = 100\n"
+HOURS = 0.5
+BASE = motion.Stationary(lat_deg=58.0)  # compare's default
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    """One short comparison with the custom prior, run once for the module."""
+    out = tmp_path_factory.mktemp("compare")
+    toml = out / "asymmetry.toml"
+    toml.write_text(ASYMMETRY_TOML)
+    argv = ["compare", "--hours", f"{HOURS:g}", "--dt-s", "2", "--laws", "1axis-reversal"]
+    assert cli.main([*argv, "--imu-file", str(toml), "--out", str(out / "run")]) == 0
+    return out / "run"
+
+
 @pytest.mark.slow
-def test_compare_writes_projected_and_heading_figures(tmp_path, capsys):
-    argv = ["compare", "--hours", "0.5", "--dt-s", "2", "--laws", "2axis-16pos,1axis-reversal"]
-    assert cli.main([*argv, "--out", str(tmp_path)]) == 0
+def test_compare_writes_projected_and_heading_figures(compared, capsys):
+    out = compared
     for name in FIGURES:
-        data = (tmp_path / name).read_bytes()
+        data = (out / name).read_bytes()
         assert data[:8] == PNG and len(data) > 10_000, name
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["config"]["record_version"] == 2
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["record_version"] == 3
+    assert summary["config"]["prior"]["name"] == "asymmetry"
     rows = {r["law"]: r for r in summary["laws"]}
-    assert set(rows) == {"none", "2axis-16pos", "1axis-reversal"}
+    assert set(rows) == {"none", "1axis-reversal"}
     for row in rows.values():
         osc = row["heading_oscillation_arcsec"]
         assert osc is not None and math.isfinite(osc) and osc >= 0.0, row["law"]
-    record = json.loads((tmp_path / "laws" / "2axis-16pos.json").read_text())
+    record = json.loads((out / "laws" / "none.json").read_text())
     heading = np.asarray(record["sample_heading_error_rad"])
-    assert heading.shape == (31,) and np.all(np.isfinite(heading)) and heading[0] == 0.0
-    assert "heading osc." in (tmp_path / "summary.md").read_text()
+    assert heading.shape == (181,) and np.all(np.isfinite(heading)) and heading[0] == 0.0
+    np.testing.assert_allclose(np.diff(record["heading_t_s"]), 10.0, rtol=0.0, atol=1e-9)
+    assert len(record["sample_horizontal_error_m"]) == len(record["t_s"]) == 31
+    md = (out / "summary.md").read_text()
+    assert "heading osc." in md and "prior 'asymmetry'" in md.splitlines()[0]
+
+
+@pytest.mark.slow
+def test_heading_series_resolves_a_short_rotation_cycle(compared):
+    """The saved heading error of 1axis-reversal (124 s cycle) keeps its oscillation: against
+    the same realization saved at every 2 s step, the 10 s series is that run's every fifth
+    sample and keeps 90 % of its peak-to-peak; a 60 s series (the old spacing) would not."""
+    out = compared
+    record = json.loads((out / "laws" / "1axis-reversal.json").read_text())
+    prior = imu.ImuPrior(name="asymmetry", std=imu.ImuErrors.from_datasheet(gyro_asymmetry_ppm=100.0))
+    key_sample, key_noise = jax.random.split(jax.random.key(0))  # compare's default seed
+    ref = rotopt.propagate(laws.get("1axis-reversal"), prior.sample(key_sample), BASE,
+                           duration_s=HOURS * 3600.0, dt_s=2.0, save_dt_s=2.0, key=key_noise)  # fmt: skip
+    t, psi = np.asarray(ref.t_s), np.asarray(ref.attitude_error_rad[:, 2])
+    np.testing.assert_allclose(record["heading_t_s"], t[::5], rtol=0.0, atol=1e-9)
+    np.testing.assert_allclose(record["sample_heading_error_rad"], psi[::5], rtol=1e-9, atol=1e-15)
+    full = report.heading_oscillation_arcsec(t, psi)
+    row = next(
+        r for r in json.loads((out / "summary.json").read_text())["laws"] if r["law"] == "1axis-reversal"
+    )
+    assert full > 1.0  # arcsec: an oscillation to resolve
+    assert row["heading_oscillation_arcsec"] > 0.9 * full
+    assert report.heading_oscillation_arcsec(t[::30], psi[::30]) < 0.7 * full
+
+
+@pytest.mark.slow
+def test_position_band_is_the_quantiles_of_the_horizontal_covariance(compared):
+    out = compared
+    record = json.loads((out / "laws" / "1axis-reversal.json").read_text())
+    cov = np.asarray(record["horizontal_cov_m2"])
+    rms = np.asarray(record["horizontal_rms_m"])
+    band = np.asarray(record["horizontal_band_m"])
+    assert cov.shape == (31, 2, 2) and band.shape == (31, 2) and record["horizontal_band_q"] == [0.05, 0.95]
+    np.testing.assert_allclose(np.trace(cov, axis1=1, axis2=2), rms**2, rtol=1e-12)
+    np.testing.assert_allclose(band, report.horizontal_error_quantiles(cov, [0.05, 0.95]), rtol=1e-12)
+    assert np.all((band[1:, 0] < rms[1:]) & (rms[1:] < band[1:, 1]))
+
+
+def test_horizontal_error_quantiles_match_closed_forms():
+    """Isotropic: Rayleigh, ``s sqrt(-2 ln(1 - q))``; rank one (any direction): half-normal,
+    ``s Phi^-1((1 + q) / 2)``; otherwise a seeded Monte Carlo sample's quantiles."""
+    q = np.array([0.05, 0.5, 0.95])
+    s = 3.0
+    rayleigh = s * np.sqrt(-2.0 * np.log1p(-q))
+    np.testing.assert_allclose(report.horizontal_error_quantiles(s**2 * np.eye(2), q), rayleigh, rtol=1e-12)
+    half_normal = s * np.array([NormalDist().inv_cdf((1.0 + p) / 2.0) for p in q])
+    for angle in (0.0, 0.7, np.pi / 2):
+        u = np.array([np.cos(angle), np.sin(angle)])
+        np.testing.assert_allclose(report.horizontal_error_quantiles(s**2 * np.outer(u, u), q), half_normal,
+                                   rtol=1e-9)  # fmt: skip
+    cov = np.array([[4.0, 1.5], [1.5, 1.0]])
+    x = np.random.default_rng(0).multivariate_normal(np.zeros(2), cov, size=400_000)
+    sample = np.quantile(np.hypot(x[:, 0], x[:, 1]), q)
+    np.testing.assert_allclose(report.horizontal_error_quantiles(cov, q), sample, rtol=0.01)
+    # Batched, scalar q, a zero covariance, and bad input.
+    batch = np.stack([s**2 * np.eye(2), cov, np.zeros((2, 2))])
+    got = report.horizontal_error_quantiles(batch, 0.5)
+    assert got.shape == (3,) and got[2] == 0.0
+    assert got[0] == pytest.approx(rayleigh[1], rel=1e-12)
+    with pytest.raises(ValueError, match="q"):
+        report.horizontal_error_quantiles(cov, [0.5, 1.0])
+    with pytest.raises(ValueError, match="cov_m2"):
+        report.horizontal_error_quantiles(np.eye(3), 0.5)
 
 
 def test_projected_sensor_errors_modulate_biases():
