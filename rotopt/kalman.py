@@ -194,6 +194,11 @@ class CalibrationModel(eqx.Module):
                 "reference: 'fixed' (site coordinates) needs a Stationary motion; use gnss or tandem"
             )
         _vertical_mask(vertical)
+        if reference.kind == "tandem" and vertical == "free":
+            raise ValueError(
+                "vertical: a tandem reference sees only the difference of the two systems; their common "
+                "free vertical channel diverges unseen: use vertical='held'"
+            )
         self.fields = check_fields(fields)
         for f in self.fields:
             if not np.all(np.asarray(getattr(prior.std, f)) > 0.0):

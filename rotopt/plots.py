@@ -250,3 +250,61 @@ def heading_error(records: Sequence[Mapping], path, title: str) -> None:
     axes[0, 1].set_title(f"last {zoom_s / 60.0:g} min (a dot per saved sample)", fontsize=9)
     fig.suptitle(title)
     _save(fig, path)
+
+
+_GRADE_BANDS = ((0.1, 0.5, "gold", "medium"), (0.5, 1.0, "darkorange", "low"))
+
+
+def sigma_history(result, fields, labels, path, title: str, floor: float = 1e-3) -> None:
+    """sigma_k of the calibrated coefficients vs hours, log y, one panel per coefficient field,
+    with the review's grade bands shaded (good < 0.1 < medium < 0.5 < low < 1)."""
+    t_h = np.asarray(result["t_s"], dtype=float) / 3600.0
+    sigma = np.asarray(result["sigma_ratio"], dtype=float)
+    n_cols = 2 if len(fields) > 1 else 1
+    n_rows = -(-len(fields) // n_cols)
+    fig = Figure(figsize=(11.0, 0.8 + 2.6 * n_rows), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(n_rows, n_cols, sharex=True, sharey=True, squeeze=False)).ravel()
+    low = max(floor, 0.5 * float(np.nanmin(sigma))) if sigma.size else floor
+    for ax, field in zip(axes, fields):
+        ax.axhspan(low, 0.1, color="tab:green", alpha=0.12, lw=0)
+        for lo, hi, color, _ in _GRADE_BANDS:
+            ax.axhspan(lo, hi, color=color, alpha=0.15, lw=0)
+        ax.axhspan(1.0, 1.6, color="tab:red", alpha=0.12, lw=0)
+        cols = [i for i, lab in enumerate(labels) if lab.startswith(field + "[")]
+        for i, color in zip(cols, _colors(len(cols))):
+            ax.plot(t_h, np.maximum(sigma[:, i], low), color=color, lw=1.3, label=labels[i][len(field) :])
+        ax.set_yscale("log")
+        ax.set_ylim(low, 1.6)
+        ax.set_title(term_label(field), fontsize=10)
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(loc="lower left", fontsize=8, ncols=min(3, len(cols)))
+    for ax in axes[len(fields) :]:
+        ax.set_visible(False)
+    for ax in axes[::n_cols]:
+        ax.set_ylabel("σ_k = sqrt(P_k / P_0)")
+    for ax in axes[-n_cols:]:
+        ax.set_xlabel("time, h")
+    axes[0].set_xlim(0.0, float(t_h[-1]))
+    bands = "shaded: good < 0.1 (green), medium 0.1-0.5 (yellow), low 0.5-1 (orange), unobservable ≥ 1 (red)"
+    fig.suptitle(f"{title}\n{bands}", fontsize=11)
+    _save(fig, path)
+
+
+def som_singular_values(singular_values, rank: int, rtol: float, path, title: str) -> None:
+    """Singular values of the stripped observability matrix (relative to the largest), log y,
+    with the rank threshold."""
+    s = np.asarray(singular_values, dtype=float)
+    fig = Figure(figsize=(8.0, 4.0), layout="constrained")
+    ax = fig.add_subplot()
+    idx = np.arange(1, s.size + 1)
+    shown = np.maximum(s, 1e-18)
+    ax.semilogy(idx[:rank], shown[:rank], "o-", color="tab:blue", ms=4, label=f"kept: rank {rank}/{s.size}")
+    if rank < s.size:
+        ax.semilogy(idx[rank:], shown[rank:], "o", color="tab:red", ms=4, label="unobservable")
+    ax.axhline(rtol, color="0.4", ls="--", lw=0.9, label=f"threshold {rtol:g}")
+    ax.set_xlabel("singular value index")
+    ax.set_ylabel("singular value / largest")
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, path)

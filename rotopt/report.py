@@ -210,3 +210,43 @@ def markdown_table(rows: Sequence[Mapping], hours: float) -> str:
             f"{_fmt(r['sample_final_error_m'])} | {_fmt(r.get('heading_oscillation_arcsec'))} | {top} |"
         )
     return "\n".join(lines) + "\n"
+
+
+_DEG = math.pi / 180.0
+_G0 = 9.80665
+# field or navigation state -> (SI units per display unit, display unit)
+_DISPLAY_UNITS = {
+    "gyro_bias_rps": (_DEG / 3600.0, "deg/h"),
+    "accel_bias_mps2": (1e-6 * _G0, "ug"),
+    "gyro_scale": (1e-6, "ppm"),
+    "accel_scale": (1e-6, "ppm"),
+    "gyro_axis_rad": (_DEG / 3600.0, "arcsec"),
+    "accel_axis_rad": (_DEG / 3600.0, "arcsec"),
+    "gyro_asymmetry": (1e-6, "ppm"),
+    "gyro_delay_s": (1e-3, "ms"),
+    "accel_delay_s": (1e-3, "ms"),
+    "gyro_gsens_rps_per_mps2": (_DEG / 3600.0 / _G0, "(deg/h)/g"),
+    "accel_lever_m": (1e-3, "mm"),
+    "housing_drift_rps": (_DEG / 3600.0, "deg/h"),
+    "rhumb_drift_rps": (_DEG / 3600.0, "deg/h"),
+    "phi": (_DEG / 3600.0, "arcsec"),
+    "dv": (1.0, "m/s"),
+    "dh": (1.0, "m"),
+}
+
+
+def datasheet_value(label: str, value_si: float, lat_rad: float = 0.0) -> tuple[float, str]:
+    """A state's value in datasheet units, from its label (``gyro_bias_rps[x]``, ``phi_E``,
+    ``2:dv_N``, ``dlat``...) and its SI value; latitude and longitude errors (rad) are given in
+    metres at latitude ``lat_rad`` (WGS-84 meridian and prime-vertical radii, height 0)."""
+    name = label.split(":")[-1].split("[")[0]
+    if name in ("dlat", "dlon"):
+        a, e2 = 6378137.0, 6.69437999014e-3
+        w = 1.0 - e2 * math.sin(lat_rad) ** 2
+        scale = a * (1.0 - e2) / w**1.5 if name == "dlat" else a / math.sqrt(w) * math.cos(lat_rad)
+        return value_si * scale, "m"
+    key = name if name in _DISPLAY_UNITS else name.split("_")[0]
+    if key not in _DISPLAY_UNITS:
+        return value_si, "SI"
+    factor, unit = _DISPLAY_UNITS[key]
+    return value_si / factor, unit

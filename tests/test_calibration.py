@@ -86,6 +86,7 @@ def test_calibrate_refuses_a_tandem_model():
         _prior(),
         fields=("gyro_bias_rps",),
         reference=kalman.Reference.tandem(laws.get("2axis-16pos")),
+        vertical="held",
     )
     with pytest.raises(ValueError, match="model"):
         calibration.calibrate(model, _prior().std, duration_s=60.0, key=jax.random.key(0))

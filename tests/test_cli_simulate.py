@@ -65,7 +65,7 @@ def test_files_exist_and_parse(bias_runs):
 
     with open(out / "errors.csv", newline="") as f:
         rows = list(csv.reader(f))
-    assert tuple(rows[0]) == cli.CSV_COLUMNS and len(rows) == 1 + 7
+    assert tuple(rows[0]) == cli.simulate.CSV_COLUMNS and len(rows) == 1 + 7
     last = dict(zip(rows[0], map(float, rows[-1])))
     assert last["t_s"] == 360.0
     assert last["horizontal_error_m"] == pytest.approx(final["horizontal_error_m"], rel=1e-9)

@@ -122,12 +122,12 @@ def test_horizontal_error_quantiles_match_closed_forms():
 def test_projected_sensor_errors_modulate_biases():
     """Over the 16-position cycle the body-axis bias projections of the dual-axis law average
     out (the classic design criterion) while those of ``none`` stay at the bias."""
-    p = cli._projected_sensor_errors(58.0, dt_s=2.0)
+    p = cli.compare._projected_sensor_errors(58.0, dt_s=2.0)
     t = np.asarray(p["t_s"])
-    assert set(p["laws"]) == set(cli.PROJECTED_LAWS)
-    period = float(cli.laws.get("2axis-16pos").period_s)
+    assert set(p["laws"]) == set(cli.compare.PROJECTED_LAWS)
+    period = float(cli.compare.laws.get("2axis-16pos").period_s)
     assert t[-1] == pytest.approx(period, abs=2.0)
-    for name in cli.PROJECTED_LAWS:
+    for name in cli.compare.PROJECTED_LAWS:
         for key in ("gyro_dph", "accel_mps2"):
             assert np.asarray(p["laws"][name][key]).shape == (t.size, 3)
     mean_none = np.asarray(p["laws"]["none"]["accel_mps2"]).mean(axis=0)

@@ -93,6 +93,7 @@ def test_tandem_of_identical_laws_cannot_go_below_the_symmetry_bound():
             NAV,
             fields=fields,
             reference=Reference.tandem(laws.get(second), interval_s=10.0),
+            vertical="held",
         )
         r = kalman.covariance_channel(model, duration_s=2 * 3600.0, save_dt_s=600.0)
         return np.asarray(r.sigma_ratio)[:, ["[" in label for label in r.labels]]
@@ -217,8 +218,9 @@ def test_labels_and_layout():
         NAV,
         fields=("gyro_bias_rps",),
         reference=Reference.tandem(laws.get("2axis-16pos")),
+        vertical="held",
     )
-    assert t.n_states == 24 and t.labels[0] == "1:phi_E" and t.labels[12] == "2:phi_E"
+    assert t.n_states == 20 and t.labels[0] == "1:phi_E" and t.labels[10] == "2:phi_E"
 
 
 @pytest.mark.parametrize(
@@ -235,6 +237,12 @@ def test_labels_and_layout():
         (lambda: Reference.gnss(position_std_m=0.0), "position_std_m"),
         (lambda: Reference.fixed(interval_s=float("nan")), "interval_s"),
         (lambda: Reference.tandem("2axis-16pos"), "second_law"),
+        (
+            lambda: CalibrationModel(
+                laws.get("none"), BASE, NAV, reference=Reference.tandem(laws.get("none"))
+            ),
+            "vertical",
+        ),
         (
             lambda: kalman.covariance_channel(
                 CalibrationModel(laws.get("none"), BASE, NAV, reference=Reference.fixed(interval_s=2.5)),

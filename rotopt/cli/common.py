@@ -1,0 +1,242 @@
+"""What the ``rotopt`` subcommands share: one-line errors, option parsing and checks, the law,
+motion, IMU and prior builders, and the timed stages of a run."""
+
+import argparse
+import contextlib
+import inspect
+import math
+import re
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from rotopt import imu, laws, motion
+
+DATASHEET_KEYS = tuple(inspect.signature(imu.ImuErrors.from_datasheet).parameters)
+ARCSEC_PER_RAD = 180.0 / math.pi * 3600.0
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``rotopt: error: ...`` and exit status 2."""
+
+    def error(self, message):
+        fail(message)
+
+
+def fail(message: str):
+    print(f"rotopt: error: {' '.join(message.split())}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def law_list(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of law names, got {text!r}")
+    return list(dict.fromkeys(names))
+
+
+def parse_numbers(text: str):
+    """A number, a comma list (``1,2,3``) or rows of equal comma lists (``1,2,3;4,5,6;7,8,9``)."""
+    try:
+        rows = [[float(x) for x in row.split(",")] for row in text.split(";")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number, x,y,z or rows a,b,c;d,e,f, got {text!r}"
+        ) from None
+    if not all(math.isfinite(x) for row in rows for x in row):
+        raise argparse.ArgumentTypeError(f"values must be finite, got {text!r}")
+    if len({len(row) for row in rows}) > 1:
+        raise argparse.ArgumentTypeError(f"rows must have equal lengths, got {text!r}")
+    if len(rows) > 1:
+        return rows
+    return rows[0][0] if len(rows[0]) == 1 else rows[0]
+
+
+def key_value(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not (sep and key.strip()):
+        raise argparse.ArgumentTypeError(f"expected key=value, got {text!r}")
+    return key.strip(), parse_numbers(value.strip())
+
+
+def add_motion_options(p: argparse.ArgumentParser) -> None:
+    """The motion options shared by ``compare`` and ``simulate`` (checked by :func:`check_motion`)."""
+    p.add_argument("--motion", choices=("stationary", "ship"), default="stationary",
+                   help="fixed base, or a ship at constant speed with rotopt.motion.Ship's default "
+                   "sea-state oscillations (default stationary)")  # fmt: skip
+    p.add_argument("--lat-deg", type=float, default=58.0, help="initial latitude, deg (default 58)")
+    p.add_argument("--lon-deg", type=float, default=0.0, help="initial longitude, deg (default 0)")
+    p.add_argument("--speed-kn", type=float, default=None, help="ship speed, knots (default 10)")
+    p.add_argument("--course-deg", type=float, default=None,
+                   help="ship course, deg clockwise from North (default 0)")  # fmt: skip
+
+
+def check_divides(option: str, step_s: float, save_dt_s: float, what: str = "") -> None:
+    steps = save_dt_s / step_s
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        fail(f"--{option}: {what}must divide {save_dt_s:g} s (the output spacing), got {step_s:g} s")
+
+
+def check_motion(args) -> None:
+    """Validate the motion options and fill in the ship's defaults."""
+    if not (math.isfinite(args.lat_deg) and -89.0 <= args.lat_deg <= 89.0):
+        fail(f"--lat-deg: latitude must be within [-89, 89] deg, got {args.lat_deg}")
+    if not math.isfinite(args.lon_deg):
+        fail(f"--lon-deg: longitude must be finite, deg, got {args.lon_deg}")
+    for option, value in (("speed-kn", args.speed_kn), ("course-deg", args.course_deg)):
+        if args.motion != "ship" and value is not None:
+            fail(f"--{option}: applies to --motion ship only")
+    if args.motion == "ship":
+        args.speed_kn = 10.0 if args.speed_kn is None else args.speed_kn
+        args.course_deg = 0.0 if args.course_deg is None else args.course_deg
+        if not (math.isfinite(args.speed_kn) and args.speed_kn >= 0.0):
+            fail(f"--speed-kn: must be a finite non-negative speed, knots, got {args.speed_kn}")
+        if not math.isfinite(args.course_deg):
+            fail(f"--course-deg: must be finite, deg, got {args.course_deg}")
+
+
+def positive(option: str, value: float, unit: str) -> float:
+    if not (math.isfinite(value) and value > 0.0):
+        fail(f"--{option}: must be a positive number of {unit}, got {value}")
+    return value
+
+
+def unique_pairs(option: str, pairs) -> dict:
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            fail(f"{option} {key}: given twice")
+        out[key] = value
+    return out
+
+
+def build_law(name: str, pairs):
+    """Library law ``name`` with ``--law-param`` overrides, and its full parameter set."""
+    default = laws.defaults(name)  # raises ValueError naming the valid laws
+    params = unique_pairs("--law-param", pairs)
+    for key, value in params.items():
+        if key in default and not isinstance(default[key], tuple | list) and isinstance(value, list):
+            fail(f"--law-param {key}: expected one number, got {len(value)}")
+    try:
+        law = laws.get(name, **params)
+    except ValueError as err:
+        fail(f"--law-param {err}")
+    return law, {**default, **params}
+
+
+def toml_coefficients(path: Path) -> dict:
+    """The datasheet coefficients of a TOML file (top level, or its only ``[imu]`` table)."""
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        fail(f"--imu-file {path}: cannot read it ({err.strerror or err})")
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        fail(f"--imu-file {path}: not valid TOML ({err})")
+    table = doc["imu"] if set(doc) == {"imu"} and isinstance(doc["imu"], dict) else doc
+
+    def numbers(x, depth):
+        """A finite number, or a non-empty array of ``numbers`` nested ``depth`` deep at most."""
+        if isinstance(x, list):
+            return depth > 0 and bool(x) and all(numbers(v, depth - 1) for v in x)
+        return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+    for key, value in table.items():
+        if not numbers(value, 2):
+            fail(f"--imu-file {path}: {key}: expected a finite number or an array of them, got {value!r}")
+    return table
+
+
+def datasheet_imu(coefficients: dict, where: str) -> imu.ImuErrors:
+    for key, value in coefficients.items():
+        if key not in DATASHEET_KEYS:
+            fail(f"{where}: unknown IMU key {key!r}; expected keywords of "
+                  f"rotopt.ImuErrors.from_datasheet: {', '.join(DATASHEET_KEYS)}")  # fmt: skip
+        try:
+            imu.ImuErrors.from_datasheet(**{key: value})
+        except ValueError as err:
+            reason = re.sub(r"^\w+: ", "", str(err))  # the SI field name it starts with
+            fail(f"{where} {key}: {reason}")
+    return imu.ImuErrors.from_datasheet(**coefficients)
+
+
+def build_motion(args):
+    """The motion, its config record and a label."""
+    if args.motion == "ship":
+        speed, course = args.speed_kn, args.course_deg
+        base = motion.Ship(lat_deg=args.lat_deg, lon_deg=args.lon_deg, speed_kn=speed, course_deg=course)
+        record = {"kind": "ship", "lat_deg": args.lat_deg, "lon_deg": args.lon_deg, "speed_kn": speed,
+                  "course_deg": course, "sea_state": "rotopt.motion.Ship defaults"}  # fmt: skip
+        return base, record, f"ship {speed:g} kn, course {course:g}°, {args.lat_deg:g}° lat"
+    base = motion.Stationary(lat_deg=args.lat_deg, lon_deg=args.lon_deg)
+    record = {"kind": "stationary", "lat_deg": args.lat_deg, "lon_deg": args.lon_deg}
+    return base, record, f"fixed base at {args.lat_deg:g}° lat"
+
+
+def _tick(bar, stop: threading.Event) -> None:
+    while not stop.wait(0.5):
+        bar.refresh()
+
+
+@contextlib.contextmanager
+def stage(what: str, wall_s: dict):
+    """One stage of a run: a live elapsed-time line on a terminal's stderr, then its wall time.
+
+    The engines are single compiled scans with no step count to report, hence a status line
+    rather than a progress bar. The wall time is also stored in ``wall_s[what]``.
+    """
+    live = sys.stderr.isatty()
+    bar = tqdm(desc=f"rotopt: {what}", bar_format="{desc} {elapsed}", file=sys.stderr, leave=False,
+               disable=not live)  # fmt: skip
+    stop = threading.Event()
+    ticker = threading.Thread(target=_tick, args=(bar, stop), daemon=True)
+    t0 = time.perf_counter()
+    if live:
+        ticker.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        if live:
+            ticker.join()
+        bar.close()
+    wall_s[what] = time.perf_counter() - t0
+    print(f"rotopt: {what}: {wall_s[what]:.1f} s", file=sys.stderr)
+
+
+def add_prior_options(p: argparse.ArgumentParser) -> None:
+    """``--grade`` or ``--imu-file`` (1-sigma values): the sensor prior of ``compare`` and ``observe``
+    (built by :func:`build_prior`)."""
+    prior = p.add_mutually_exclusive_group()
+    prior.add_argument("--grade", choices=tuple(imu.GRADES), default=None,
+                       help="sensor grade prior (default navigation)")  # fmt: skip
+    prior.add_argument("--imu-file", type=Path, default=None, metavar="TOML",
+                       help="custom prior: 1-sigma values in datasheet units, the keys of "
+                       "rotopt.ImuErrors.from_datasheet (top level or an [imu] table); unnamed "
+                       "terms are zero; named after the file")  # fmt: skip
+
+
+def build_prior(args):
+    """The sensor prior, its config record and a label: a grade (``--grade``), or the 1-sigma
+    datasheet values of ``--imu-file`` (a prior named after the file)."""
+    if args.imu_file is None:
+        name = args.grade or "navigation"
+        return imu.grade(name), {"source": "--grade", "name": name}, f"{name} grade"
+    where = f"--imu-file {args.imu_file}"
+    coefficients = toml_coefficients(args.imu_file)
+    std = datasheet_imu(coefficients, where)
+    for key, value in coefficients.items():
+        if not key.endswith("_tau_s") and np.any(np.asarray(value, dtype=float) < 0.0):
+            fail(f"{where} {key}: a 1-sigma value must be non-negative, got {value!r}")
+    name = args.imu_file.stem
+    record = {
+        "source": "--imu-file",
+        "name": name,
+        "file": str(args.imu_file),
+        "datasheet_1sigma": coefficients,
+    }
+    return imu.ImuPrior(name=name, std=std), record, f"prior {name!r} ({args.imu_file.name})"

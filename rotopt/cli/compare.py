@@ -1,0 +1,260 @@
+"""The ``rotopt`` command line.
+
+``rotopt compare`` evaluates library rotation laws for one sensor prior (a grade, ``--grade``,
+or 1-sigma datasheet values from a TOML file, ``--imu-file``) on a fixed base or a ship
+(``--motion``) and writes, into ``--out`` (default ``./rotopt-out/compare/``):
+
+* ``summary.json``: ``{"config": {...}, "laws": [row, ...]}``; ``config`` holds the prior
+  (``{"source", "name", ...}``), the motion and the time grid; each row has ``law``,
+  ``description``, ``final_rms_m``, ``final_rms_nmi``, ``rms_nmi_per_h``,
+  ``improvement_over_none``, ``sample_final_error_m``, ``top_terms`` (the three largest
+  ``{"term", "rms_m"}`` of :attr:`rotopt.propagate.CovarianceResult.term_horizontal_rms_m`:
+  deterministic coefficient fields and the noise sources ``white_noise``,
+  ``bias_instability``, ``rate_random_walk``) and ``heading_oscillation_arcsec`` (see
+  ``heading_error.png`` below).
+* ``summary.md``: the same as a markdown table (also printed to stdout).
+* ``position_error.png``: the expected RMS horizontal error of every law, then one panel per
+  law with its RMS, the 5-95 % band of the horizontal error magnitude (quantiles of the
+  Gaussian with the law's East/North covariance,
+  :func:`rotopt.report.horizontal_error_quantiles`) and the sampled realization.
+* ``term_budget.png``: per law, each term's share of the final-time error variance.
+* ``projected_errors.png``: gyro and accelerometer errors projected to body axes,
+  ``C_s^b(t) dw^s`` and ``C_s^b(t) df^s``, over one rotation cycle for the laws ``none``,
+  ``2axis-16pos`` and ``1axis-reversal`` with the review's Fig. 3 sensor errors, on a fixed
+  base whatever ``--motion`` is; ``projected_integrals.png``: their running time integrals
+  (the review's Fig. 4b).
+* ``heading_error.png``: heading error (``+phi_U``) of the sampled realization per law, saved
+  every :data:`HEADING_DT_S` (10 s, so that the 124 s cycle of ``1axis-reversal`` is
+  resolved), with a zoom on the last 30 min; the rows' ``heading_oscillation_arcsec`` is
+  its peak-to-peak about a straight-line fit over the last 2 h
+  (:func:`rotopt.report.heading_oscillation_arcsec`).
+* ``laws/<name>.json``: one cache record per completed law (its ``key`` says what it was
+  computed for: prior and its values, motion, grid, seed); a rerun with the same settings
+  loads it instead of recomputing. A record holds the series on the 60 s grid (``t_s``,
+  ``horizontal_rms_m``, ``horizontal_cov_m2``, ``horizontal_band_m`` at the quantiles
+  ``horizontal_band_q``, ``sample_horizontal_error_m``), the 10 s heading series
+  (``heading_t_s``, ``sample_heading_error_rad``) and ``term_final_rms_m``.
+
+The expected error is the exact linear covariance of the prior (:func:`rotopt.covariance`);
+the sampled realization is one draw of the prior (``prior.sample``) plus one noise realization,
+the same draw (set by ``--seed``) for every law. A ``--imu-file`` prior is
+``ImuPrior(name=<file stem>, std=ImuErrors.from_datasheet(**values))``: the same keys as
+``rotopt simulate --imu-file``, each a 1-sigma (correlation times as they are).
+"""
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import numpy as np
+from tqdm import tqdm
+
+import rotopt
+from rotopt import imu, laws, motion, plots, report
+from rotopt.cli.common import (
+    add_motion_options,
+    add_prior_options,
+    build_motion,
+    build_prior,
+    check_divides,
+    check_motion,
+    fail,
+    law_list,
+)
+from rotopt.kinematics import kinematics
+
+SAVE_DT_S = 60.0
+HEADING_DT_S = 10.0  # spacing of the sampled heading error (the shortest cycle is 124 s)
+BAND_Q = (0.05, 0.95)  # quantiles of the horizontal error magnitude drawn around the RMS
+BASELINE = "none"
+_DPH = math.pi / 180.0 / 3600.0  # 1 deg/h in rad/s
+
+
+def add_parser(sub) -> None:
+    c = sub.add_parser(
+        "compare",
+        help="compare library rotation laws for one sensor prior on a fixed base or a ship",
+        description="Expected horizontal position error of library rotation laws for one sensor "
+        "prior (a grade, or 1-sigma datasheet values from a TOML file) on a fixed base or a ship "
+        "(exact linear covariance), plus one sampled IMU realization. "
+        f"The baseline law {BASELINE!r} is always included.",
+    )
+    add_prior_options(c)
+    add_motion_options(c)
+    c.add_argument("--hours", type=float, default=24.0, help="horizon, h, whole minutes (default 24)")
+    c.add_argument("--laws", type=law_list, default=None,
+                   help=f"comma-separated library laws (default all: {','.join(laws.names())})")  # fmt: skip
+    c.add_argument("--dt-s", type=float, default=1.0,
+                   help=f"integration step, s (divides {HEADING_DT_S:g}; default 1)")  # fmt: skip
+    c.add_argument("--out", type=Path, default=Path("rotopt-out/compare"), help="output folder")
+    c.add_argument("--seed", type=int, default=0, help="seed of the sampled realization (default 0)")
+    c.add_argument("--fresh", action="store_true", help="ignore cached per-law results")
+
+
+def _check_compare(args) -> list[str]:
+    check_motion(args)
+    if not (math.isfinite(args.hours) and args.hours > 0.0):
+        fail(f"--hours: must be a positive number of hours, got {args.hours}")
+    minutes = args.hours * 60.0
+    if abs(minutes - round(minutes)) > 1e-9 * max(1.0, minutes):
+        fail(f"--hours: must be a whole number of minutes (results are saved every minute), got {args.hours}")
+    if not (math.isfinite(args.dt_s) and args.dt_s > 0.0):
+        fail(f"--dt-s: must be a positive number of seconds, got {args.dt_s}")
+    check_divides("dt-s", args.dt_s, HEADING_DT_S)
+    names = list(args.laws or laws.names())
+    for name in names:
+        laws.get(name)  # raises ValueError naming the valid laws
+    if BASELINE not in names:
+        names.insert(0, BASELINE)
+    return names
+
+
+def _evaluate(name: str, prior, base, duration_s: float, dt_s: float, seed: int) -> dict:
+    """Covariance and one sampled realization of library law ``name``, as plain lists.
+
+    The realization is saved every :data:`HEADING_DT_S` (its heading error, so that short
+    rotation cycles are not aliased) and its horizontal error is kept every :data:`SAVE_DT_S`,
+    on the covariance's grid.
+    """
+    law = laws.get(name)
+    cov = rotopt.covariance(law, prior, base, duration_s=duration_s, dt_s=dt_s, save_dt_s=SAVE_DT_S)
+    key_sample, key_noise = jax.random.split(jax.random.key(seed))
+    run = rotopt.propagate(law, prior.sample(key_sample), base, duration_s=duration_s, dt_s=dt_s,
+                           save_dt_s=HEADING_DT_S, key=key_noise)  # fmt: skip
+    every = round(SAVE_DT_S / HEADING_DT_S)
+    rms = np.asarray(cov.horizontal_rms_m)
+    cov_m2 = np.asarray(cov.horizontal_cov_m2)
+    sample = np.asarray(run.horizontal_error_m)[::every]
+    heading = np.asarray(run.attitude_error_rad[:, 2])
+    if not all(np.all(np.isfinite(x)) for x in (rms, cov_m2, sample, heading)):
+        raise ValueError(f"law {name!r}: the propagation diverged (non-finite errors); try a smaller --dt-s")
+    return {
+        "law": name,
+        "description": laws.describe(name),
+        "t_s": np.asarray(cov.t_s).tolist(),
+        "horizontal_rms_m": rms.tolist(),
+        "horizontal_cov_m2": cov_m2.tolist(),
+        "horizontal_band_q": list(BAND_Q),
+        "horizontal_band_m": report.horizontal_error_quantiles(cov_m2, BAND_Q).tolist(),
+        "sample_horizontal_error_m": sample.tolist(),
+        "heading_t_s": np.asarray(run.t_s).tolist(),
+        "sample_heading_error_rad": heading.tolist(),
+        "term_final_rms_m": {k: float(v[-1]) for k, v in cov.term_horizontal_rms_m.items()},
+    }
+
+
+def _cached_or_computed(name, config, args, prior, base, duration_s, cache) -> dict:
+    """The cached record of law ``name`` if it was computed with the same settings, else a
+    fresh one (written to the cache before it is returned)."""
+    # Through JSON, so that it compares equal to the key read back from the cache.
+    key = json.loads(json.dumps({**config, "law": name, "law_params": laws.defaults(name)}))
+    path = cache / f"{name}.json"
+    record = None if args.fresh else report.read_json(path)
+    if isinstance(record, dict) and record.get("key") == key:
+        return record
+    t0 = time.perf_counter()
+    record = {"key": key, **_evaluate(name, prior, base, duration_s, args.dt_s, args.seed)}
+    record["wall_s"] = time.perf_counter() - t0
+    report.write_json(path, record)
+    return record
+
+
+PROJECTED_LAWS = ("none", "2axis-16pos", "1axis-reversal")
+
+
+PROJECTED_MAX_S = 3.0 * 3600.0
+
+
+def _projected_sensor_errors(lat_deg: float, dt_s: float = 1.0) -> dict:
+    """Sensor errors in body axes, ``C_s^b dw^s`` (deg/h) and ``C_s^b df^s`` (m/s^2), of the
+    review's Fig. 3 IMU (1 deg/h gyro and 0.01 m/s^2 accelerometer biases, 100 ppm scale
+    factors, 3 arcmin axis angles) on a fixed base, for :data:`PROJECTED_LAWS`, over the
+    longest finite cycle among them (at most :data:`PROJECTED_MAX_S`; 1 h if none has one).
+    """
+    errors = imu.ImuErrors.from_datasheet(
+        gyro_bias_dph=1.0, accel_bias_ug=0.01 / 9.80665 * 1e6, gyro_scale_ppm=100.0,
+        accel_scale_ppm=100.0, gyro_axis_arcsec=180.0, accel_axis_arcsec=180.0,
+    )  # fmt: skip
+    base = motion.Stationary(lat_deg=lat_deg)
+    built = {name: laws.get(name) for name in PROJECTED_LAWS}
+    periods = [float(law.period_s) for law in built.values()]
+    finite = [p for p in periods if math.isfinite(p)]
+    span = min(max(finite), PROJECTED_MAX_S) if finite else 3600.0
+    t = np.arange(0.0, span + 0.5 * dt_s, dt_s)
+    out = {"t_s": t, "laws": {}}
+    for name, law in built.items():
+        dw_b, df_b = _body_axis_errors(law, errors, base, jax.numpy.asarray(t))
+        out["laws"][name] = {"gyro_dph": np.asarray(dw_b) / _DPH, "accel_mps2": np.asarray(df_b)}
+    return out
+
+
+@eqx.filter_jit
+def _body_axis_errors(law, errors, base, t_s):
+    """``C_s^b dw^s`` and ``C_s^b df^s`` at the times ``t_s`` on a fixed base (one compilation per
+    law family, reused by later runs in the same process)."""
+    lat, _, h = base.initial_position
+
+    def body(tt):
+        k = kinematics(base, law, tt, lat, h)
+        dw, df = errors.errors_at_s(k)
+        return k.C_sb @ dw, k.C_sb @ df
+
+    return jax.vmap(body)(t_s)
+
+
+def run(args) -> int:
+    names = _check_compare(args)
+    prior, prior_record, prior_label = build_prior(args)
+    base, motion_record, motion_label = build_motion(args)
+    duration_s = round(args.hours * 60.0) * 60.0
+    config = {
+        "prior": prior_record,
+        "motion": motion_record,
+        "hours": args.hours,
+        "dt_s": args.dt_s,
+        "save_dt_s": SAVE_DT_S,
+        "heading_save_dt_s": HEADING_DT_S,
+        "seed": args.seed,
+        "vertical": "held",
+        "rotopt_version": rotopt.__version__,
+        "record_version": 3,  # records hold horizontal_cov_m2, the band and a 10 s heading series
+    }
+    out = Path(args.out)
+    cache = out / "laws"
+    records = []
+    try:
+        with tqdm(names, desc="laws", unit="law", file=sys.stderr, dynamic_ncols=True) as bar:
+            for name in bar:
+                bar.set_postfix_str(name)
+                records.append(_cached_or_computed(name, config, args, prior, base, duration_s, cache))
+    except KeyboardInterrupt:
+        print(f"rotopt: interrupted; {len(records)} completed law(s) are cached in {cache}", file=sys.stderr)
+        return 130
+
+    rows = report.summarize(records, args.hours, baseline=BASELINE)
+    table = report.markdown_table(rows, args.hours)
+    where = f"{prior_label}, {motion_label}, {args.hours:g} h"
+    report.write_json(out / "summary.json", {"config": {**config, "laws": names}, "laws": rows})
+    report.write_text(out / "summary.md", f"# rotopt compare: {where}\n\n{table}")
+    plots.position_error(records, out / "position_error.png", f"Horizontal position error: {where}")
+    plots.term_budget(records, out / "term_budget.png", f"Error budget at the final time: {where}")
+    projected = _projected_sensor_errors(args.lat_deg)
+    fig3 = "1 deg/h, 0.01 m/s², 100 ppm, 3 arcmin"
+    plots.projected_errors(projected, out / "projected_errors.png",
+                           f"Sensor errors in body axes, C_s^b(t) δω^s and C_s^b(t) δf^s ({fig3}), "
+                           f"fixed base at {args.lat_deg:g}° lat")  # fmt: skip
+    plots.projected_errors(projected, out / "projected_integrals.png",
+                           f"Running integrals of the sensor errors in body axes ({fig3}), "
+                           f"fixed base at {args.lat_deg:g}° lat", integrated=True)  # fmt: skip
+    plots.heading_error(records, out / "heading_error.png", f"Heading error of the sampled IMU: {where}")
+    print(table, end="")
+    print(
+        f"rotopt: wrote {out}/summary.json, summary.md, position_error.png, term_budget.png, "
+        "projected_errors.png, projected_integrals.png, heading_error.png",
+        file=sys.stderr,
+    )
+    return 0

@@ -1,0 +1,290 @@
+"""``rotopt observe`` builds the augmented Kalman filter of one law (:mod:`rotopt.kalman`): the
+navigation errors plus the chosen IMU coefficients (``--states``), position and velocity
+differences against a reference (``--reference fixed|gnss|tandem``), and runs its covariance
+channel over ``--hours``. It writes, into ``--out`` (default ``./rotopt-out/observe/``):
+
+* ``sigma.png``: sigma_k = sqrt(P_k/P_0) of every calibrated coefficient vs time, one panel per
+  coefficient field, the review's grade bands shaded (tandem: the first SINS's coefficients).
+* ``time_to_good.md`` and ``time_to_good.json``: per state its prior 1-sigma (datasheet units),
+  final sigma_k, grade, and the time it first becomes good (sigma_k < 0.1); the JSON also holds
+  the config, the SOM result and the smallest eigenvalue of the scaled covariance.
+* ``som.png`` (laws that dwell, fixed base, one SINS): the singular values of the stripped
+  observability matrix over one cycle with the rank threshold; its rank, gap and the states
+  wholly in its unobservable subspace are in the JSON and printed.
+
+The prior is a grade (``--grade``) or 1-sigma datasheet values (``--imu-file``), as for
+``rotopt compare``; its white noise and rate random walk are the filter's process noise.
+"""
+
+import math
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import rotopt
+from rotopt import kalman, laws, observability, plots, report
+from rotopt.cli.common import (
+    add_motion_options,
+    add_prior_options,
+    build_law,
+    build_motion,
+    build_prior,
+    check_motion,
+    fail,
+    key_value,
+    positive,
+    stage,
+)
+
+REFERENCE_NOISE = {"fixed": (0.1, 0.005), "gnss": (2.0, 0.05), "tandem": (0.01, 0.001)}
+"""Default reference noise per kind: position 1-sigma (m), velocity 1-sigma (m/s)."""
+
+
+def add_parser(sub) -> None:
+    o = sub.add_parser(
+        "observe",
+        help="observability of calibrated IMU coefficients under one law (Kalman covariance channel, SOM)",
+        description="Augmented Kalman filter of the navigation errors and chosen IMU coefficients, fed with "
+        "position and velocity differences against a reference: sigma_k = sqrt(P_k/P_0) histories with the "
+        "review's grades, the time each coefficient first becomes good (sigma_k < 0.1) and, for laws that "
+        "dwell on a fixed base, the rank of the stripped observability matrix.",
+    )
+    o.add_argument(
+        "--law",
+        default="2axis-calib",
+        help=f"library law (default 2axis-calib; one of {', '.join(laws.names())})",
+    )
+    o.add_argument(
+        "--law-param",
+        type=key_value,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a law parameter, datasheet units (e.g. dwell_s=120); repeatable",
+    )
+    o.add_argument(
+        "--states",
+        default="standard",
+        metavar="FIELDS",
+        help="calibrated coefficients: 'standard' (biases, scale factors, gyro axis angles, "
+        "accelerometer non-orthogonalities), 'all', or comma-separated rotopt.ImuErrors fields: "
+        f"{', '.join(kalman.CALIBRATABLE)}",
+    )
+    o.add_argument("--hours", type=float, default=24.0, help="horizon, h (default 24)")
+    o.add_argument(
+        "--reference",
+        choices=tuple(REFERENCE_NOISE),
+        default="fixed",
+        help="site coordinates and zero velocity (fixed base only), GNSS, or a second rotating "
+        "SINS with another law (tandem); default fixed",
+    )
+    o.add_argument(
+        "--second-law", default=None, help="tandem: the other SINS's library law (default 2axis-16pos)"
+    )
+    o.add_argument("--interval-s", type=float, default=10.0, help="time between measurements, s (default 10)")
+    o.add_argument(
+        "--position-std-m",
+        type=float,
+        default=None,
+        help="reference position noise, 1-sigma, m (default: fixed 0.1, gnss 2, tandem 0.01)",
+    )
+    o.add_argument(
+        "--velocity-std-mps",
+        type=float,
+        default=None,
+        help="reference velocity noise, 1-sigma, m/s (default: fixed 0.005, gnss 0.05, tandem 0.001)",
+    )
+    add_prior_options(o)
+    add_motion_options(o)
+    o.add_argument(
+        "--vertical",
+        choices=("free", "held"),
+        default=None,
+        help="free vertical channel with the height measured (default with fixed and gnss), or height "
+        "held (default with tandem, where the two systems' common vertical error is never seen)",
+    )
+    o.add_argument(
+        "--dt-s", type=float, default=1.0, help="integration step, s (divides --interval-s; default 1)"
+    )
+    o.add_argument(
+        "--save-dt-s",
+        type=float,
+        default=60.0,
+        help="output spacing, s, also the resolution of the time to good (default 60)",
+    )
+    o.add_argument("--rtol", type=float, default=1e-9, help="SOM rank threshold, relative (default 1e-9)")
+    o.add_argument("--out", type=Path, default=Path("rotopt-out/observe"), help="output folder")
+
+
+def _fields(text: str) -> tuple[str, ...]:
+    key = text.strip().lower()
+    if key == "standard":
+        return kalman.STANDARD
+    if key == "all":
+        return kalman.CALIBRATABLE
+    names = tuple(n.strip() for n in text.split(","))
+    for n in names:
+        if n not in kalman.CALIBRATABLE:
+            fail(
+                f"--states: {n!r} is not a coefficient field; expected 'standard', 'all' or some of "
+                f"{', '.join(kalman.CALIBRATABLE)}"
+            )
+    return names
+
+
+def _check(args) -> float:
+    """Validate the grid and reference options; returns the horizon, s."""
+    check_motion(args)
+    hours = positive("hours", args.hours, "hours")
+    interval = positive("interval-s", args.interval_s, "seconds")
+    dt = positive("dt-s", args.dt_s, "seconds")
+    save = positive("save-dt-s", args.save_dt_s, "seconds")
+    for option, value, base in (("dt-s", dt, interval), ("interval-s", interval, save)):
+        ratio = base / value
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            fail(f"--{option}: must divide {base:g} s, got {value:g} s")
+    saves = hours * 3600.0 / save
+    if round(saves) < 1 or abs(saves - round(saves)) > 1e-9 * saves:
+        fail(f"--hours: must be a whole multiple of --save-dt-s ({save:g} s), got {hours:g} h")
+    if args.reference == "fixed" and args.motion != "stationary":
+        fail("--reference: 'fixed' (site coordinates) needs --motion stationary; use gnss or tandem")
+    if args.reference != "tandem" and args.second_law is not None:
+        fail("--second-law: applies to --reference tandem only")
+    if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
+        fail(f"--rtol: must be in (0, 1), got {args.rtol}")
+    for option in ("position_std_m", "velocity_std_mps"):
+        value = getattr(args, option)
+        if value is not None:
+            positive(option.replace("_", "-"), value, "m" if option.endswith("_m") else "m/s")
+    return round(saves) * save
+
+
+def _reference(args):
+    pos_std, vel_std = REFERENCE_NOISE[args.reference]
+    pos_std = pos_std if args.position_std_m is None else args.position_std_m
+    vel_std = vel_std if args.velocity_std_mps is None else args.velocity_std_mps
+    kw = dict(position_std_m=pos_std, velocity_std_mps=vel_std, interval_s=args.interval_s)
+    if args.reference == "tandem":
+        second = args.second_law or "2axis-16pos"
+        law, _ = build_law(second, [])
+        return kalman.Reference.tandem(law, **kw), {"kind": "tandem", "second_law": second, **kw}
+    build = kalman.Reference.fixed if args.reference == "fixed" else kalman.Reference.gnss
+    return build(**kw), {"kind": args.reference, **kw}
+
+
+def _rows_markdown(rows, hours: float) -> str:
+    lines = [
+        f"| state | prior 1-sigma | final sigma_k | grade at {hours:g} h | good after, h |",
+        "|---|--:|--:|---|--:|",
+    ]
+    for r in rows:
+        ttg = "never" if r["time_to_good_h"] is None else f"{r['time_to_good_h']:.2f}"
+        prior = f"{r['prior_std']:.3g} {r['prior_unit']}"
+        lines.append(f"| {r['state']} | {prior} | {r['final_sigma_ratio']:.3g} | {r['grade']} | {ttg} |")
+    return "\n".join(lines) + "\n"
+
+
+def run(args) -> int:
+    duration_s = _check(args)
+    fields = _fields(args.states)
+    law, law_params = build_law(args.law, args.law_param)
+    prior, prior_record, prior_label = build_prior(args)
+    base, motion_record, motion_label = build_motion(args)
+    reference, reference_record = _reference(args)
+    if args.vertical is None:
+        args.vertical = "held" if reference.kind == "tandem" else "free"
+    model = kalman.CalibrationModel(
+        law, base, prior, fields=fields, reference=reference, vertical=args.vertical
+    )
+    config = {
+        "law": args.law,
+        "law_params": law_params,
+        "states": list(fields),
+        "prior": prior_record,
+        "motion": motion_record,
+        "reference": reference_record,
+        "vertical": args.vertical,
+        "hours": args.hours,
+        "dt_s": args.dt_s,
+        "save_dt_s": args.save_dt_s,
+        "labels": list(model.labels),
+        "rotopt_version": rotopt.__version__,
+    }
+    wall_s = {}
+    kw = dict(duration_s=duration_s, dt_s=args.dt_s, save_dt_s=args.save_dt_s)
+    try:
+        with stage(f"covariance channel, {model.n_states} states over {args.hours:g} h", wall_s):
+            result = jax.block_until_ready(kalman.covariance_channel(model, **kw))
+        som, som_note = None, "the SOM is computed for one SINS on a fixed base"
+        if reference.kind != "tandem" and args.motion == "stationary":
+            try:
+                with stage("stripped observability matrix", wall_s):
+                    som = observability.stripped_observability(model, rtol=args.rtol)
+            except ValueError as err:  # a law without dwells: the SOM does not apply
+                som_note = str(err)
+    except KeyboardInterrupt:
+        print("rotopt: interrupted; nothing written", file=sys.stderr)
+        return 130
+    sigma = np.asarray(result.sigma_ratio)
+    if not np.all(np.isfinite(sigma)):
+        raise ValueError("the covariance channel diverged (non-finite sigma); try a smaller --dt-s")
+
+    lat = float(base.initial_position[0])
+    rows = observability.summary_rows(model, result)
+    for r in rows:
+        r["prior_std"], r["prior_unit"] = report.datasheet_value(r["state"], r["prior_std_si"], lat)
+    coef = [r for r in rows if "[" in r["state"]]
+    n_good = sum(r["grade"] == "good" for r in coef)
+    if som is not None:
+        som_record = {
+            "rank": som.rank,
+            "n_states": som.n_states,
+            "rtol": som.rtol,
+            "gap": som.gap if math.isfinite(som.gap) else None,
+            "singular_values": som.singular_values.tolist(),
+            "dwell_times_s": som.dwell_times_s.tolist(),
+            "unobservable": [lab for lab, s in zip(som.labels, som.unobservable_share) if s > 0.99],
+            "unobservable_share": dict(zip(som.labels, som.unobservable_share.tolist())),
+        }
+    else:
+        som_record = {"rank": None, "note": som_note}
+
+    out = Path(args.out)
+    where = (
+        f"{args.law}, {prior_label}, {motion_label}, {args.reference} reference every {args.interval_s:g} s"
+    )
+    table = _rows_markdown(rows, args.hours)
+    report.write_json(
+        out / "time_to_good.json",
+        {
+            "config": config,
+            "states": rows,
+            "som": som_record,
+            "good_coefficients": n_good,
+            "n_coefficients": len(coef),
+            "min_eigenvalue": float(np.min(np.asarray(result.min_eigenvalue))),
+            "wall_s": wall_s,
+        },
+    )
+    report.write_text(out / "time_to_good.md", f"# rotopt observe: {where}, {args.hours:g} h\n\n{table}")
+    n_block = model.n_block
+    block_labels = [lab.split(":")[-1] for lab in model.labels[:n_block]]
+    series = {"t_s": np.asarray(result.t_s), "sigma_ratio": sigma[:, :n_block]}
+    sins = " (SINS 1)" if reference.kind == "tandem" else ""
+    plots.sigma_history(
+        series, fields, block_labels, out / "sigma.png", f"Coefficient observability{sins}: {where}"
+    )
+    written = ["time_to_good.json", "time_to_good.md", "sigma.png"]
+    if som is not None:
+        title = f"Stripped observability matrix, {args.law} ({len(som.dwell_times_s)} dwells)"
+        plots.som_singular_values(som.singular_values, som.rank, som.rtol, out / "som.png", title)
+        written.append("som.png")
+    print(table, end="")
+    print(f"{n_good}/{len(coef)} coefficients good after {args.hours:g} h")
+    if som is not None:
+        hidden = ", ".join(som_record["unobservable"]) or "none"
+        print(f"SOM rank {som.rank}/{som.n_states} (rtol {som.rtol:g}); unobservable: {hidden}")
+    print(f"rotopt: wrote {out}/{', '.join(written)}", file=sys.stderr)
+    return 0

@@ -1,0 +1,246 @@
+"""``rotopt simulate`` runs one law, one IMU and one motion through one engine (``linear``:
+:func:`rotopt.propagate`; ``nonlinear``: :func:`rotopt.strapdown.simulate`) and writes, into
+``--out`` (default ``./rotopt-out/simulate/``):
+
+* ``result.json``: ``{"config": {...}, "final": {...}, "max_horizontal": {...},
+  "wall_s": {...}}``; ``final`` has ``t_h``, ``horizontal_error_m``, ``horizontal_error_nmi``,
+  ``position_error_enu_m``, ``velocity_error_enu_mps`` and ``attitude_error_enu_arcsec``;
+  ``config["imu_si"]`` holds every coefficient of the IMU that was run, SI units.
+* ``errors.png``: position, velocity and attitude errors vs time.
+* with ``--csv``, ``errors.csv`` (one row per saved time, columns :data:`CSV_COLUMNS`); with
+  ``--npz``, ``errors.npz`` (the same series as arrays).
+
+The IMU is one draw of a grade's prior (``--grade``, set by ``--seed``), or coefficients in
+datasheet units, the keyword names of :meth:`rotopt.ImuErrors.from_datasheet`, given as
+``--imu key=value`` or as the keys of a TOML file (``--imu-file``; at the top level or in an
+``[imu]`` table). A value is a number, ``x,y,z`` (one per axis) or rows ``a,b,c;d,e,f;g,h,i``.
+"""
+
+import argparse
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import rotopt
+from rotopt import imu, laws, plots, report
+from rotopt.cli.common import (
+    ARCSEC_PER_RAD,
+    add_motion_options,
+    build_law,
+    build_motion,
+    check_divides,
+    check_motion,
+    datasheet_imu,
+    fail,
+    key_value,
+    positive,
+    stage,
+    toml_coefficients,
+    unique_pairs,
+)
+from rotopt.strapdown import simulate as simulate_nonlinear
+
+SAVE_DT_S = 60.0
+CSV_COLUMNS = (
+    "t_s", "position_error_e_m", "position_error_n_m", "position_error_u_m", "horizontal_error_m",
+    "velocity_error_e_mps", "velocity_error_n_mps", "velocity_error_u_mps",
+    "attitude_error_e_arcsec", "attitude_error_n_arcsec", "attitude_error_u_arcsec",
+)  # fmt: skip
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser(
+        "simulate",
+        help="run one law, one IMU and one motion through one engine",
+        description="Navigation errors of one rotation law with one IMU on one motion, by the linear "
+        "propagator or the nonlinear strapdown mechanization. The IMU is one draw of a grade "
+        "(default: navigation) or datasheet coefficients (--imu key=value, or --imu-file).",
+    )
+    s.add_argument("--law", default="2axis-16pos", help=f"library law (default 2axis-16pos; one of "
+                   f"{', '.join(laws.names())})")  # fmt: skip
+    s.add_argument("--law-param", type=key_value, action="append", default=[], metavar="KEY=VALUE",
+                   help="override a law parameter, datasheet units (e.g. dwell_s=120); "
+                   "repeatable")  # fmt: skip
+    source = s.add_mutually_exclusive_group()
+    source.add_argument("--grade", choices=tuple(imu.GRADES), default=None,
+                        help="one draw of this grade's prior (the default: navigation)")  # fmt: skip
+    source.add_argument("--imu", type=key_value, action="append", default=None, metavar="KEY=VALUE",
+                        help="IMU coefficient in datasheet units (a keyword of "
+                        "rotopt.ImuErrors.from_datasheet, e.g. gyro_bias_dph=0.01 or "
+                        "accel_bias_ug=20,0,0); unnamed terms are zero; repeatable")  # fmt: skip
+    source.add_argument("--imu-file", type=Path, default=None, metavar="TOML",
+                        help="TOML file of datasheet coefficients (top level or an [imu] table)")  # fmt: skip
+    s.add_argument("--seed", type=int, default=0, help="seed of the grade draw and the noise (default 0)")
+    s.add_argument("--noise", action=argparse.BooleanOptionalAction, default=True,
+                   help="add one realization of the IMU's noise terms (default: on)")  # fmt: skip
+    add_motion_options(s)
+    s.add_argument("--engine", choices=("linear", "nonlinear"), default="linear",
+                   help="linear error propagator or nonlinear strapdown mechanization "
+                   "(default linear)")  # fmt: skip
+    s.add_argument("--dt-s", type=float, default=None, help="linear engine: RK4 step, s (default 1)")
+    s.add_argument("--imu-rate-hz", type=float, default=None,
+                   help="nonlinear engine: IMU sample rate, Hz (default 100)")  # fmt: skip
+    s.add_argument("--hours", type=float, default=24.0, help="horizon, h (default 24)")
+    s.add_argument("--save-dt-s", type=float, default=SAVE_DT_S, help="output spacing, s (default 60)")
+    s.add_argument("--vertical", choices=("held", "free"), default="held",
+                   help="height held to the reference (default) or a free vertical channel")  # fmt: skip
+    s.add_argument("--csv", action="store_true", help="also write errors.csv")
+    s.add_argument("--npz", action="store_true", help="also write errors.npz")
+    s.add_argument("--out", type=Path, default=Path("rotopt-out/simulate"), help="output folder")
+
+
+def _check_simulate(args) -> float:
+    """Validate the options that set the time grid and the motion, and fill in the defaults of
+    the options that belong to one engine or one motion; returns the horizon, s."""
+    check_motion(args)
+    hours = positive("hours", args.hours, "hours")
+    save_dt_s = positive("save-dt-s", args.save_dt_s, "seconds")
+    saves = hours * 3600.0 / save_dt_s
+    if round(saves) < 1 or abs(saves - round(saves)) > 1e-9 * saves:
+        fail(f"--hours: must be a whole multiple of --save-dt-s ({save_dt_s:g} s), got {hours:g} h")
+    if args.engine == "linear":
+        if args.imu_rate_hz is not None:
+            fail("--imu-rate-hz: applies to --engine nonlinear only (the linear engine steps by --dt-s)")
+        args.dt_s = 1.0 if args.dt_s is None else args.dt_s
+        check_divides("dt-s", positive("dt-s", args.dt_s, "seconds"), save_dt_s)
+    else:
+        if args.dt_s is not None:
+            fail("--dt-s: applies to --engine linear only (the nonlinear engine runs at --imu-rate-hz)")
+        rate = args.imu_rate_hz = 100.0 if args.imu_rate_hz is None else args.imu_rate_hz
+        if not (math.isfinite(rate) and 1.0 <= rate <= 10000.0):
+            fail(f"--imu-rate-hz: must be within [1, 10000] Hz, got {rate}")
+        check_divides("imu-rate-hz", 2.0 / rate, save_dt_s, "two IMU samples (one mechanization update) ")
+    return round(saves) * save_dt_s
+
+
+def _build_imu(args):
+    """The IMU coefficients to run, the noise key (or ``None``), the config record and a label."""
+    key_sample, key_noise = jax.random.split(jax.random.key(args.seed))
+    key = key_noise if args.noise else None
+    if args.imu is not None:
+        coefficients = unique_pairs("--imu", args.imu)
+        errors = datasheet_imu(coefficients, "--imu")
+        return errors, key, {"source": "--imu", "datasheet": coefficients}, "datasheet IMU"
+    if args.imu_file is not None:
+        coefficients = toml_coefficients(args.imu_file)
+        errors = datasheet_imu(coefficients, f"--imu-file {args.imu_file}")
+        record = {"source": "--imu-file", "file": str(args.imu_file), "datasheet": coefficients}
+        return errors, key, record, f"IMU of {args.imu_file.name}"
+    name = args.grade or "navigation"
+    errors = imu.grade(name).sample(key_sample)
+    return errors, key, {"source": "--grade", "grade": name}, f"{name} grade (seed {args.seed})"
+
+
+def _run_engine(args, law, errors, base, key, duration_s: float, wall_s: dict):
+    """Compile (ahead of time, so compilation and the run are timed apart) and run the engine."""
+    grid = {"duration_s": duration_s, "save_dt_s": args.save_dt_s, "vertical": args.vertical}
+    if args.engine == "linear":
+
+        def run(e, k):
+            return rotopt.propagate(law, e, base, dt_s=args.dt_s, key=k, **grid)
+    else:
+
+        def run(e, k):
+            return simulate_nonlinear(law, e, base, imu_rate_hz=args.imu_rate_hz, key=k, **grid)
+
+    with stage("compiling", wall_s):
+        compiled = jax.jit(run).lower(errors, key).compile()
+    with stage(f"running {args.engine} engine over {args.hours:g} h", wall_s):
+        return jax.block_until_ready(compiled(errors, key))
+
+
+def _series(result) -> dict:
+    """The saved error histories as NumPy arrays (attitude in arcsec)."""
+    series = {
+        "t_s": np.asarray(result.t_s),
+        "position_error_m": np.asarray(result.position_error_m),
+        "horizontal_error_m": np.asarray(result.horizontal_error_m),
+        "velocity_error_mps": np.asarray(result.velocity_error_mps),
+        "attitude_error_arcsec": np.asarray(result.attitude_error_rad) * ARCSEC_PER_RAD,
+    }
+    if not all(np.all(np.isfinite(v)) for v in series.values()):
+        raise ValueError(
+            "the run diverged (non-finite errors); try a smaller --dt-s or a higher --imu-rate-hz"
+        )
+    return series
+
+
+def _csv_text(series: dict) -> str:
+    table = np.column_stack([series["t_s"], series["position_error_m"], series["horizontal_error_m"],
+                             series["velocity_error_mps"], series["attitude_error_arcsec"]])  # fmt: skip
+    lines = [",".join(CSV_COLUMNS)] + [",".join(f"{x:.10g}" for x in row) for row in table]
+    return "\n".join(lines) + "\n"
+
+
+def run(args) -> int:
+    duration_s = _check_simulate(args)
+    law, law_params = build_law(args.law, args.law_param)
+    errors, key, imu_record, imu_label = _build_imu(args)
+    base, motion_record, motion_label = build_motion(args)
+    engine = {"engine": args.engine}
+    if args.engine == "linear":
+        engine["dt_s"] = args.dt_s
+    else:
+        engine["imu_rate_hz"] = args.imu_rate_hz
+    config = {
+        "law": args.law,
+        "law_params": law_params,
+        "description": laws.describe(args.law),
+        "imu": imu_record,
+        "seed": args.seed,
+        "noise": args.noise,
+        "motion": motion_record,
+        **engine,
+        "hours": args.hours,
+        "save_dt_s": args.save_dt_s,
+        "vertical": args.vertical,
+        "imu_si": {f.name: np.asarray(getattr(errors, f.name)).tolist() for f in dataclasses.fields(errors)},
+        "rotopt_version": rotopt.__version__,
+    }
+    wall_s = {}
+    try:
+        series = _series(_run_engine(args, law, errors, base, key, duration_s, wall_s))
+    except KeyboardInterrupt:
+        print("rotopt: interrupted; nothing written", file=sys.stderr)
+        return 130
+
+    horizontal = series["horizontal_error_m"]
+    peak = int(np.argmax(horizontal))
+    final = {
+        "t_h": float(series["t_s"][-1]) / 3600.0,
+        "horizontal_error_m": float(horizontal[-1]),
+        "horizontal_error_nmi": float(horizontal[-1]) / report.NMI_M,
+        "position_error_enu_m": series["position_error_m"][-1].tolist(),
+        "velocity_error_enu_mps": series["velocity_error_mps"][-1].tolist(),
+        "attitude_error_enu_arcsec": series["attitude_error_arcsec"][-1].tolist(),
+    }
+    max_horizontal = {
+        "t_h": float(series["t_s"][peak]) / 3600.0,
+        "horizontal_error_m": float(horizontal[peak]),
+        "horizontal_error_nmi": float(horizontal[peak]) / report.NMI_M,
+    }
+    out = Path(args.out)
+    written = ["result.json", "errors.png"]
+    if args.csv:
+        report.write_text(out / "errors.csv", _csv_text(series))
+        written.append("errors.csv")
+    if args.npz:
+        with report.atomic_path(out / "errors.npz") as tmp, open(tmp, "wb") as f:
+            np.savez(f, **series)
+        written.append("errors.npz")
+    title = f"{args.law}, {imu_label}, {motion_label}: {args.engine} engine, {args.hours:g} h"
+    plots.simulation_errors(series, out / "errors.png", title)
+    record = {"config": config, "final": final, "max_horizontal": max_horizontal, "wall_s": wall_s}
+    report.write_json(out / "result.json", record)
+    att = ", ".join(f"{x:.3g}" for x in final["attitude_error_enu_arcsec"])
+    print(
+        f"{title}\nfinal horizontal error {final['horizontal_error_m']:.4g} m "
+        f"({final['horizontal_error_nmi']:.4g} nmi); max {max_horizontal['horizontal_error_m']:.4g} m "
+        f"at {max_horizontal['t_h']:.3g} h; final attitude error E/N/U {att} arcsec"
+    )
+    print(f"rotopt: wrote {out}/{', '.join(written)}", file=sys.stderr)
+    return 0
