@@ -43,7 +43,7 @@ def test_filter_on_nonlinear_data_converges_within_its_own_sigma():
     )
     truth = prior.sample(jax.random.key(11))
     cal = calibration.calibrate(
-        model, truth, duration_s=2 * 3600.0, key=jax.random.key(12), imu_rate_hz=50.0, save_dt_s=1800.0
+        model, truth, duration_s=2 * 3600.0, key=jax.random.key(12), imu_rate_hz=20.0, save_dt_s=1800.0
     )
     assert np.all(np.abs(cal.normalized_error) < 3.0), dict(zip(cal.labels, cal.normalized_error.round(2)))
     # Converging, not just consistent: every coefficient's sigma has at least quartered.

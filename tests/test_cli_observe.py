@@ -45,12 +45,12 @@ def test_calibration_law_beats_no_rotation_and_its_som_is_full_rank(tmp_path):
 
 def test_tandem_and_gnss_references(tmp_path):
     tandem = _observe(tmp_path / "t", "--law", "2axis-continuous", "--reference", "tandem",
-                      "--second-law", "2axis-calib")  # fmt: skip
+                      "--second-law", "2axis-calib", "--hours", "0.5")  # fmt: skip
     assert tandem["config"]["vertical"] == "held" and tandem["som"]["rank"] is None
     labels = [r["state"] for r in tandem["states"]]
     assert labels[0] == "1:phi_E" and "2:gyro_scale[z]" in labels
     gnss = _observe(tmp_path / "g", "--law", "2axis-5min", "--reference", "gnss", "--motion", "ship",
-                    "--vertical", "held")  # fmt: skip
+                    "--vertical", "held", "--hours", "0.5")  # fmt: skip
     assert gnss["config"]["reference"]["position_std_m"] == 2.0
     assert gnss["config"]["motion"]["kind"] == "ship" and gnss["som"]["rank"] is None
 

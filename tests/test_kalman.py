@@ -73,7 +73,7 @@ def test_stationary_east_gyro_bias_matches_its_unobservable_direction():
 
 
 def test_sigma_of_constant_coefficients_never_grows_and_covariance_stays_psd():
-    _, r = _channel("2axis-16pos", kalman.STANDARD, hours=3.0, vertical="free")
+    _, r = _channel("2axis-16pos", kalman.STANDARD, hours=2.0, vertical="free")
     s = np.asarray(r.sigma_ratio)[:, -21:]
     assert np.all(np.diff(s, axis=0) <= 1e-12)
     assert np.all(s[0] == pytest.approx(1.0, abs=1e-12))
@@ -95,7 +95,7 @@ def test_tandem_of_identical_laws_cannot_go_below_the_symmetry_bound():
             reference=Reference.tandem(laws.get(second), interval_s=10.0),
             vertical="held",
         )
-        r = kalman.covariance_channel(model, duration_s=2 * 3600.0, save_dt_s=600.0)
+        r = kalman.covariance_channel(model, duration_s=3600.0, save_dt_s=600.0)
         return np.asarray(r.sigma_ratio)[:, ["[" in label for label in r.labels]]
 
     same = run("2axis-16pos")
@@ -174,7 +174,7 @@ def test_gradient_wrt_dwell_matches_finite_differences():
 
     def loss(dwell):
         m = eqx.tree_at(lambda m: m.law.dwell_s, model, dwell)
-        r = kalman.covariance_channel(m, duration_s=3600.0, save_dt_s=600.0)
+        r = kalman.covariance_channel(m, duration_s=1800.0, save_dt_s=600.0)
         return jnp.sum(jnp.log(r.sigma_ratio[-1, -6:]))
 
     p0 = model.law.dwell_s

@@ -9,14 +9,19 @@ import pytest
 NOTEBOOKS = pathlib.Path(__file__).resolve().parent.parent / "notebooks"
 
 
-@pytest.mark.slow
-def test_rotation_modulation_notebook_runs(monkeypatch):
+def _printed(monkeypatch, name: str) -> str:
+    """Execute notebook ``name`` on a 2 h horizon; what its code cells printed."""
     monkeypatch.setenv("ROTOPT_NOTEBOOK_HOURS", "2")
-    nb = nbformat.read(NOTEBOOKS / "01_rotation_modulation.ipynb", as_version=4)
+    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     nbclient.NotebookClient(
         nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}
     ).execute()
-    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    return "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+
+
+@pytest.mark.slow
+def test_rotation_modulation_notebook_runs(monkeypatch):
+    text = _printed(monkeypatch, "01_rotation_modulation.ipynb")
     final = {line.split()[0]: float(line.split()[1]) for line in text.splitlines() if line.endswith("nmi)")}
     assert set(final) == {"none", "1axis-4pos", "2axis-16pos", "2axis-5min"}
     assert final["2axis-16pos"] < final["none"]
@@ -24,13 +29,7 @@ def test_rotation_modulation_notebook_runs(monkeypatch):
 
 @pytest.mark.slow
 def test_observability_notebook_runs(monkeypatch):
-    monkeypatch.setenv("ROTOPT_NOTEBOOK_HOURS", "2")
-    nb = nbformat.read(NOTEBOOKS / "02_observability.ipynb", as_version=4)
-    nbclient.NotebookClient(
-        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}
-    ).execute()
-    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
-    lines = text.splitlines()
+    lines = _printed(monkeypatch, "02_observability.ipynb").splitlines()
     good = {ln.split()[0]: int(ln.split()[2].split("/")[0]) for ln in lines if " good " in ln}
     rank = {ln.split()[0]: ln.split()[2] for ln in lines if " rank " in ln}
     assert set(good) == set(rank) == {"none", "2axis-16pos", "2axis-calib"}
