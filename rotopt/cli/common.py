@@ -64,6 +64,15 @@ def key_value(text: str) -> tuple[str, object]:
     return key.strip(), parse_numbers(value.strip())
 
 
+def add_law_options(p: argparse.ArgumentParser, default: str) -> None:
+    """``--law`` and ``--law-param`` (built by :func:`build_law`)."""
+    names = ", ".join(laws.names())
+    p.add_argument("--law", default=default, help=f"library law (default {default}; one of {names})")
+    p.add_argument("--law-param", type=key_value, action="append", default=[], metavar="KEY=VALUE",
+                   help="override a law parameter, datasheet units (e.g. dwell_s=120); "
+                   "repeatable")  # fmt: skip
+
+
 def add_motion_options(p: argparse.ArgumentParser) -> None:
     """The motion options shared by ``compare`` and ``simulate`` (checked by :func:`check_motion`)."""
     p.add_argument("--motion", choices=("stationary", "ship"), default="stationary",

@@ -24,8 +24,9 @@ import jax
 import numpy as np
 
 import rotopt
-from rotopt import kalman, laws, observability, plots, report
+from rotopt import kalman, observability, plots, report
 from rotopt.cli.common import (
+    add_law_options,
     add_motion_options,
     add_prior_options,
     build_law,
@@ -33,7 +34,6 @@ from rotopt.cli.common import (
     build_prior,
     check_motion,
     fail,
-    key_value,
     positive,
     stage,
 )
@@ -51,19 +51,7 @@ def add_parser(sub) -> None:
         "review's grades, the time each coefficient first becomes good (sigma_k < 0.1) and, for laws that "
         "dwell on a fixed base, the rank of the stripped observability matrix.",
     )
-    o.add_argument(
-        "--law",
-        default="2axis-calib",
-        help=f"library law (default 2axis-calib; one of {', '.join(laws.names())})",
-    )
-    o.add_argument(
-        "--law-param",
-        type=key_value,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a law parameter, datasheet units (e.g. dwell_s=120); repeatable",
-    )
+    add_law_options(o, default="2axis-calib")
     o.add_argument(
         "--states",
         default="standard",

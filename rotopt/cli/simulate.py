@@ -29,6 +29,7 @@ import rotopt
 from rotopt import imu, laws, plots, report
 from rotopt.cli.common import (
     ARCSEC_PER_RAD,
+    add_law_options,
     add_motion_options,
     build_law,
     build_motion,
@@ -60,11 +61,7 @@ def add_parser(sub) -> None:
         "propagator or the nonlinear strapdown mechanization. The IMU is one draw of a grade "
         "(default: navigation) or datasheet coefficients (--imu key=value, or --imu-file).",
     )
-    s.add_argument("--law", default="2axis-16pos", help=f"library law (default 2axis-16pos; one of "
-                   f"{', '.join(laws.names())})")  # fmt: skip
-    s.add_argument("--law-param", type=key_value, action="append", default=[], metavar="KEY=VALUE",
-                   help="override a law parameter, datasheet units (e.g. dwell_s=120); "
-                   "repeatable")  # fmt: skip
+    add_law_options(s, default="2axis-16pos")
     source = s.add_mutually_exclusive_group()
     source.add_argument("--grade", choices=tuple(imu.GRADES), default=None,
                         help="one draw of this grade's prior (the default: navigation)")  # fmt: skip
