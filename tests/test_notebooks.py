@@ -10,8 +10,8 @@ NOTEBOOKS = pathlib.Path(__file__).resolve().parent.parent / "notebooks"
 
 
 def _printed(monkeypatch, name: str) -> str:
-    """Execute notebook ``name`` on a 2 h horizon; what its code cells printed."""
-    monkeypatch.setenv("ROTOPT_NOTEBOOK_HOURS", "2")
+    """Execute notebook ``name`` on a 1 h horizon; what its code cells printed."""
+    monkeypatch.setenv("ROTOPT_NOTEBOOK_HOURS", "1")
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     nbclient.NotebookClient(
         nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}

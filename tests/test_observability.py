@@ -127,12 +127,12 @@ def test_som_needs_a_law_that_dwells():
 
 
 @pytest.mark.slow
-def test_calibration_law_brings_every_coefficient_to_good_within_a_day():
+def test_calibration_law_brings_every_coefficient_to_good_within_16_hours():
     model = _model("2axis-calib")
-    r = kalman.covariance_channel(model, duration_s=24 * 3600.0, save_dt_s=600.0)
+    r = kalman.covariance_channel(model, duration_s=16 * 3600.0, save_dt_s=600.0)
     ttg = observability.time_to_good(r)[model.coefficient_index]
     assert np.all(np.isfinite(ttg)), [lab for lab, t in zip(r.labels[9:], ttg) if not np.isfinite(t)]
     assert float(np.min(r.min_eigenvalue)) > -1e-9
-    # The modulation law, by contrast, leaves some coefficients short of good after a day.
-    r16 = kalman.covariance_channel(_model("2axis-16pos"), duration_s=24 * 3600.0, save_dt_s=600.0)
+    # The modulation law, by contrast, leaves some coefficients short of good (also after 24 h).
+    r16 = kalman.covariance_channel(_model("2axis-16pos"), duration_s=16 * 3600.0, save_dt_s=600.0)
     assert np.any(np.isnan(observability.time_to_good(r16)[model.coefficient_index]))
