@@ -35,3 +35,27 @@ def expect_cli_error(capsys):
         assert "Traceback" not in captured.err and captured.out == ""
 
     return check
+
+
+COMPARE_PRIOR_TOML = "[imu]\ngyro_asymmetry_ppm = 100\n"
+"""The short comparison's custom prior: one error, a gyro asymmetry, which shows at the 124 s
+cycle of 1axis-reversal (3 arcsec peak-to-peak of heading error about its drift in 0.5 h)."""
+
+
+@pytest.fixture(scope="session")
+def compare_run(tmp_path_factory):
+    """One short ``rotopt compare`` (0.5 h, 2 s steps, ``1axis-reversal`` and the baseline, the
+    custom prior of :data:`COMPARE_PRIOR_TOML`), run once and read by the CLI and figure tests.
+
+    Returns ``(out, argv)``: the output folder and the arguments that made it.
+    """
+    from rotopt import cli
+
+    tmp = tmp_path_factory.mktemp("compare")
+    toml = tmp / "asymmetry.toml"
+    toml.write_text(COMPARE_PRIOR_TOML)
+    out = tmp / "run"
+    argv = ["compare", "--hours", "0.5", "--dt-s", "2", "--laws", "1axis-reversal", "--imu-file", str(toml),
+            "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    return out, argv

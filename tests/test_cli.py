@@ -12,7 +12,6 @@ import pytest
 from rotopt import cli, imu, motion, report
 
 ROOT = Path(__file__).resolve().parents[1]
-SHORT = ["--hours", "0.5", "--dt-s", "2"]
 ROW_KEYS = {
     "heading_oscillation_arcsec",
     "law",
@@ -26,29 +25,22 @@ ROW_KEYS = {
 }
 
 
-@pytest.fixture(scope="module")
-def compared(tmp_path_factory):
-    """One short comparison (``none`` is added as the baseline), run once for the module."""
-    out = tmp_path_factory.mktemp("compare")
-    status = cli.main(["compare", *SHORT, "--laws", "1axis-4pos", "--out", str(out)])
-    return out, status
-
-
 @pytest.mark.slow
-def test_compare_writes_summary_and_figures(compared, capsys):
-    out, status = compared
-    assert status == 0
+def test_compare_writes_summary_and_figures(compare_run, capsys):
+    out, _ = compare_run
     for name in ("summary.json", "summary.md", "position_error.png", "term_budget.png"):
         assert (out / name).stat().st_size > 0, name
     assert not list(out.rglob("*.tmp")), "atomic writes left temporary files"
     assert (out / "position_error.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["config"]["prior"] == {"source": "--grade", "name": "navigation"}
+    prior = summary["config"]["prior"]
+    assert prior["source"] == "--imu-file" and prior["name"] == "asymmetry"
+    assert prior["datasheet_1sigma"] == {"gyro_asymmetry_ppm": 100}
     assert summary["config"]["motion"]["kind"] == "stationary"
-    assert summary["config"]["laws"] == ["none", "1axis-4pos"]
+    assert summary["config"]["laws"] == ["none", "1axis-reversal"]
     rows = {r["law"]: r for r in summary["laws"]}
-    assert set(rows) == {"none", "1axis-4pos"}
+    assert set(rows) == {"none", "1axis-reversal"}
     for row in rows.values():
         assert set(row) == ROW_KEYS
         for key in ("final_rms_m", "final_rms_nmi", "rms_nmi_per_h", "improvement_over_none",
@@ -60,21 +52,23 @@ def test_compare_writes_summary_and_figures(compared, capsys):
         top = [t["rms_m"] for t in row["top_terms"]]
         assert top == sorted(top, reverse=True) and top[0] <= row["final_rms_m"] * (1 + 1e-9)
     assert rows["none"]["improvement_over_none"] == pytest.approx(1.0)
-    ratio = rows["none"]["final_rms_m"] / rows["1axis-4pos"]["final_rms_m"]
-    assert rows["1axis-4pos"]["improvement_over_none"] == pytest.approx(ratio)
+    ratio = rows["none"]["final_rms_m"] / rows["1axis-reversal"]["final_rms_m"]
+    assert rows["1axis-reversal"]["improvement_over_none"] == pytest.approx(ratio)
+    # Only the asymmetry is in the prior, so it tops every law's budget.
+    assert all(row["top_terms"][0]["term"] == "gyro_asymmetry" for row in rows.values())
 
     md = (out / "summary.md").read_text()
-    assert "| 1axis-4pos |" in md and "| none |" in md
-    assert md.startswith("# rotopt compare: navigation grade, fixed base at 58° lat, 0.5 h")
+    assert "| 1axis-reversal |" in md and "| none |" in md
+    assert md.startswith("# rotopt compare: prior 'asymmetry' (asymmetry.toml), fixed base at 58° lat, 0.5 h")
 
 
 @pytest.mark.slow
-def test_compare_resumes_from_cache(compared, monkeypatch, capsys):
-    out, _ = compared
+def test_compare_resumes_from_cache(compare_run, monkeypatch, capsys):
+    out, argv = compare_run
     capsys.readouterr()
     calls = []
     monkeypatch.setattr(cli.compare, "_evaluate", lambda *a: calls.append(a) or pytest.fail("recomputed"))
-    assert cli.main(["compare", *SHORT, "--laws", "1axis-4pos", "--out", str(out)]) == 0
+    assert cli.main(argv) == 0
     assert calls == []
     printed = capsys.readouterr().out
     assert printed == (out / "summary.md").read_text().split("\n\n", 1)[1]

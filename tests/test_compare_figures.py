@@ -15,22 +15,13 @@ PNG = b"\x89PNG\r\n\x1a\n"
 FIGURES = ("projected_errors.png", "projected_integrals.png", "heading_error.png")
 
 
-# A custom prior whose sampled IMU has one error that shows at 1axis-reversal's 124 s cycle:
-# the heading error of a gyro asymmetry, 3 arcsec peak-to-peak about its drift in 0.5 h.
-ASYMMETRY_TOML = "[imu]\ngyro_asymmetry_ppm = 100\n"
-HOURS = 0.5
+HOURS = 0.5  # the horizon of the shared comparison (conftest.compare_run)
 BASE = motion.Stationary(lat_deg=58.0)  # compare's default
 
 
 @pytest.fixture(scope="module")
-def compared(tmp_path_factory):
-    """One short comparison with the custom prior, run once for the module."""
-    out = tmp_path_factory.mktemp("compare")
-    toml = out / "asymmetry.toml"
-    toml.write_text(ASYMMETRY_TOML)
-    argv = ["compare", "--hours", f"{HOURS:g}", "--dt-s", "2", "--laws", "1axis-reversal"]
-    assert cli.main([*argv, "--imu-file", str(toml), "--out", str(out / "run")]) == 0
-    return out / "run"
+def compared(compare_run):
+    return compare_run[0]
 
 
 @pytest.mark.slow
