@@ -85,10 +85,22 @@ def add_motion_options(p: argparse.ArgumentParser) -> None:
                    help="ship course, deg clockwise from North (default 0)")  # fmt: skip
 
 
-def check_divides(option: str, step_s: float, save_dt_s: float, what: str = "") -> None:
+def check_divides(option: str, step_s: float, save_dt_s: float, what: str = "",
+                  of: str = "the output spacing") -> None:  # fmt: skip
+    """``--option``'s ``step_s`` must divide ``save_dt_s`` (``of`` names what that is)."""
     steps = save_dt_s / step_s
     if abs(steps - round(steps)) > 1e-9 * steps:
-        fail(f"--{option}: {what}must divide {save_dt_s:g} s (the output spacing), got {step_s:g} s")
+        fail(f"--{option}: {what}must divide {save_dt_s:g} s ({of}), got {step_s:g} s")
+
+
+def horizon_s(hours: float, save_dt_s: float) -> float:
+    """``--hours`` as seconds, checked to be a positive whole multiple of ``--save-dt-s``."""
+    hours = positive("hours", hours, "hours")
+    save_dt_s = positive("save-dt-s", save_dt_s, "seconds")
+    saves = hours * 3600.0 / save_dt_s
+    if round(saves) < 1 or abs(saves - round(saves)) > 1e-9 * saves:
+        fail(f"--hours: must be a whole multiple of --save-dt-s ({save_dt_s:g} s), got {hours:g} h")
+    return round(saves) * save_dt_s
 
 
 def check_motion(args) -> None:

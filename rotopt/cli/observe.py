@@ -32,8 +32,10 @@ from rotopt.cli.common import (
     build_law,
     build_motion,
     build_prior,
+    check_divides,
     check_motion,
     fail,
+    horizon_s,
     positive,
     stage,
 )
@@ -125,17 +127,10 @@ def _fields(text: str) -> tuple[str, ...]:
 def _check(args) -> float:
     """Validate the grid and reference options; returns the horizon, s."""
     check_motion(args)
-    hours = positive("hours", args.hours, "hours")
+    duration_s = horizon_s(args.hours, args.save_dt_s)
     interval = positive("interval-s", args.interval_s, "seconds")
-    dt = positive("dt-s", args.dt_s, "seconds")
-    save = positive("save-dt-s", args.save_dt_s, "seconds")
-    for option, value, base in (("dt-s", dt, interval), ("interval-s", interval, save)):
-        ratio = base / value
-        if abs(ratio - round(ratio)) > 1e-9 * ratio:
-            fail(f"--{option}: must divide {base:g} s, got {value:g} s")
-    saves = hours * 3600.0 / save
-    if round(saves) < 1 or abs(saves - round(saves)) > 1e-9 * saves:
-        fail(f"--hours: must be a whole multiple of --save-dt-s ({save:g} s), got {hours:g} h")
+    check_divides("dt-s", positive("dt-s", args.dt_s, "seconds"), interval, of="the measurement interval")
+    check_divides("interval-s", interval, args.save_dt_s)
     if args.reference == "fixed" and args.motion != "stationary":
         fail("--reference: 'fixed' (site coordinates) needs --motion stationary; use gnss or tandem")
     if args.reference != "tandem" and args.second_law is not None:
@@ -146,7 +141,7 @@ def _check(args) -> float:
         value = getattr(args, option)
         if value is not None:
             positive(option.replace("_", "-"), value, "m" if option.endswith("_m") else "m/s")
-    return round(saves) * save
+    return duration_s
 
 
 def _reference(args):

@@ -37,6 +37,7 @@ from rotopt.cli.common import (
     check_motion,
     datasheet_imu,
     fail,
+    horizon_s,
     key_value,
     positive,
     stage,
@@ -94,11 +95,8 @@ def _check_simulate(args) -> float:
     """Validate the options that set the time grid and the motion, and fill in the defaults of
     the options that belong to one engine or one motion; returns the horizon, s."""
     check_motion(args)
-    hours = positive("hours", args.hours, "hours")
-    save_dt_s = positive("save-dt-s", args.save_dt_s, "seconds")
-    saves = hours * 3600.0 / save_dt_s
-    if round(saves) < 1 or abs(saves - round(saves)) > 1e-9 * saves:
-        fail(f"--hours: must be a whole multiple of --save-dt-s ({save_dt_s:g} s), got {hours:g} h")
+    duration_s = horizon_s(args.hours, args.save_dt_s)
+    save_dt_s = args.save_dt_s
     if args.engine == "linear":
         if args.imu_rate_hz is not None:
             fail("--imu-rate-hz: applies to --engine nonlinear only (the linear engine steps by --dt-s)")
@@ -111,7 +109,7 @@ def _check_simulate(args) -> float:
         if not (math.isfinite(rate) and 1.0 <= rate <= 10000.0):
             fail(f"--imu-rate-hz: must be within [1, 10000] Hz, got {rate}")
         check_divides("imu-rate-hz", 2.0 / rate, save_dt_s, "two IMU samples (one mechanization update) ")
-    return round(saves) * save_dt_s
+    return duration_s
 
 
 def _build_imu(args):
