@@ -40,7 +40,7 @@ from rotopt.integrate import rk4_step, scan_saved, time_grid
 from rotopt.kinematics import step_kinematics
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.motion import AbstractMotion, Stationary
-from rotopt.propagate import _vertical_mask, error_matrix, sensor_forcing
+from rotopt.propagate import _vertical_mask, error_matrix, noise_input_matrix, sensor_forcing
 
 CALIBRATABLE = tuple(DETERMINISTIC)
 """Coefficient fields a filter can hold (every deterministic :class:`rotopt.ImuErrors` field)."""
@@ -287,8 +287,7 @@ class CalibrationModel(eqx.Module):
         g = (g * mask[:, None])[kept]
         a = jnp.zeros((n_nav + n_c, n_nav + n_c)).at[:n_nav, :n_nav].set(f_nav).at[:n_nav, n_nav:].set(g)
         # White noise: ARW into the attitude, VRW into the velocity (sensor axes).
-        b = jnp.zeros((states.N_NAV, 6)).at[states.ATT, :3].set(-kin.C_sn).at[states.VEL, 3:].set(kin.C_sn)
-        b = (b * mask[:, None])[kept]
+        b = noise_input_matrix(kin, mask)[kept]
         white, _, _, rrw = self.prior.std.noise_parameters()
         q = jnp.zeros_like(a).at[:n_nav, :n_nav].set(b @ jnp.diag(white**2) @ b.T)
         offset = n_nav
@@ -313,16 +312,14 @@ class CalibrationModel(eqx.Module):
         """Whitened, scaled ``H~`` ``(n_measurements, n_states)`` at the true position ``pos``."""
         lat, h = pos[0], pos[2]
         r_m, r_n = earth.radii_m(lat)
-        rows = {states.NAMES.index("dlon"): (r_n + h) * jnp.cos(lat), states.NAMES.index("dlat"): r_m + h}
-        picks = [(states.NAMES.index("dlon"), 0), (states.NAMES.index("dlat"), 1)]
-        picks += [(states.VEL.start, None), (states.VEL.start + 1, None)]
-        if self.vertical == "free":
-            picks = picks[:2] + [(states.HEIGHT, 2)] + picks[2:] + [(states.VEL_U, None)]
+        metres_per_rad = {"dlon": (r_n + h) * jnp.cos(lat), "dlat": r_m + h}
+        measured = ("dlon", "dlat", "dh", "dv_E", "dv_N", "dv_U")  # E, N, U position; E, N, U velocity
+        if self.vertical == "held":
+            measured = ("dlon", "dlat", "dv_E", "dv_N")
         h_block = jnp.zeros((self.n_measurements, self.n_block))
-        for row, (state, pos_axis) in enumerate(picks):
-            col = self.nav_kept.index(state)
-            gain = rows.get(state, 1.0) if pos_axis is not None else 1.0
-            h_block = h_block.at[row, col].set(gain)
+        for row, name in enumerate(measured):
+            col = self.nav_kept.index(states.NAMES.index(name))
+            h_block = h_block.at[row, col].set(metres_per_rad.get(name, 1.0))
         full = h_block if len(self.laws) == 1 else jnp.concatenate([h_block, -h_block], axis=1)
         return full * self.scale()[None, :] / self.measurement_std()[:, None]
 

@@ -279,6 +279,14 @@ class CovarianceResult(eqx.Module):
     term_horizontal_rms_m: dict
 
 
+def noise_input_matrix(kin: Kinematics, mask):
+    """``(9, 6)``: how sensor-frame gyro and accelerometer errors (in that order) enter the
+    navigation error rates, ``-C_s^n`` into the attitude and ``C_s^n`` into the velocity;
+    rows masked by the vertical channel's ``mask``."""
+    b = jnp.zeros((states.N_NAV, 6)).at[states.ATT, :3].set(-kin.C_sn).at[states.VEL, 3:].set(kin.C_sn)
+    return b * mask[:, None]
+
+
 def _noise_system(errors: ImuErrors, kin: Kinematics, mask, source):
     """Augmented ``A`` (21x21) and white-noise intensity ``Q`` (21x21) of the noise channel.
 
@@ -287,9 +295,7 @@ def _noise_system(errors: ImuErrors, kin: Kinematics, mask, source):
     the sources of :data:`NOISE_TERMS` (ones: all of them; a unit vector: that source alone).
     """
     n = states.N_NAV
-    b = jnp.zeros((n, 6))
-    b = b.at[states.ATT, :3].set(-kin.C_sn).at[states.VEL, 3:].set(kin.C_sn)
-    b = b * mask[:, None]
+    b = noise_input_matrix(kin, mask)
     white, sigma, tau, rrw = errors.noise_parameters()
     a = jnp.zeros((n + 12, n + 12))
     a = a.at[:n, :n].set(error_matrix(kin) * mask[:, None])
