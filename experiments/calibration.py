@@ -31,25 +31,14 @@ import numpy as np
 
 import rotopt
 from rotopt import calibration, kalman, laws, motion, report
-from rotopt.imu import ImuPrior, grade
+from rotopt.imu import grade
 
 FIELDS = tuple(f for f in kalman.STANDARD if f != "accel_scale")
 _ARCSEC = 180.0 / math.pi * 3600.0
 
 
-def white_noise_prior(name: str = "navigation") -> ImuPrior:
-    """The grade's 1-sigma in :data:`FIELDS`, its ARW and VRW, and nothing else."""
-    std = grade(name).std.only(*FIELDS)
-    keep = {
-        "gyro_arw_rad_per_sqrts": std.gyro_arw_rad_per_sqrts,
-        "accel_vrw_mps_per_sqrts": std.accel_vrw_mps_per_sqrts,
-    }
-    fields = {f: getattr(std, f) for f in FIELDS}
-    return ImuPrior(name=f"{name}-white", std=rotopt.ImuErrors(**fields, **keep))
-
-
 def run(law_name="2axis-calib", hours=4.0, imu_rate_hz=100.0, seed=0, nav_law="2axis-16pos", nav_hours=24.0):
-    prior = white_noise_prior()
+    prior = calibration.white_noise_prior(grade("navigation"), FIELDS)
     base = motion.Stationary(lat_deg=58.0)
     model = kalman.CalibrationModel(
         laws.get(law_name),

@@ -15,7 +15,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from rotopt import kalman
-from rotopt.imu import ImuErrors
+from rotopt.imu import ImuErrors, ImuPrior
 from rotopt.strapdown import SimulationResult, simulate
 
 
@@ -94,3 +94,16 @@ def compensated(truth: ImuErrors, model: kalman.CalibrationModel, estimate) -> I
     flat, unravel = ravel_pytree([getattr(truth, f) for f in model.fields])
     residual = unravel(flat - jnp.asarray(estimate, dtype=float))
     return eqx.tree_at(lambda e: [getattr(e, f) for f in model.fields], truth, list(residual))
+
+
+def white_noise_prior(prior: ImuPrior, fields) -> ImuPrior:
+    """``prior`` cut to what a calibration run's truth should hold: the 1-sigma of the
+    coefficient ``fields`` and the white noise (ARW, VRW); every other coefficient, the bias
+    instability and the rate random walk zero (the filter does not model the first two)."""
+    std = prior.std
+    keep = {f: getattr(std, f) for f in fields}
+    white = {
+        "gyro_arw_rad_per_sqrts": std.gyro_arw_rad_per_sqrts,
+        "accel_vrw_mps_per_sqrts": std.accel_vrw_mps_per_sqrts,
+    }
+    return ImuPrior(name=f"{prior.name}-white", std=ImuErrors(**keep, **white))

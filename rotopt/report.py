@@ -235,16 +235,11 @@ _DISPLAY_UNITS = {
 }
 
 
-def datasheet_value(label: str, value_si: float, lat_rad: float = 0.0) -> tuple[float, str]:
+def datasheet_value(label: str, value_si: float) -> tuple[float, str]:
     """A state's value in datasheet units, from its label (``gyro_bias_rps[x]``, ``phi_E``,
-    ``2:dv_N``, ``dlat``...) and its SI value; latitude and longitude errors (rad) are given in
-    metres at latitude ``lat_rad`` (WGS-84 meridian and prime-vertical radii, height 0)."""
+    ``2:dv_N``...) and its SI value; ``(value_si, "SI")`` for a state without a display unit
+    (latitude and longitude errors, whose metres depend on the site)."""
     name = label.split(":")[-1].split("[")[0]
-    if name in ("dlat", "dlon"):
-        a, e2 = 6378137.0, 6.69437999014e-3
-        w = 1.0 - e2 * math.sin(lat_rad) ** 2
-        scale = a * (1.0 - e2) / w**1.5 if name == "dlat" else a / math.sqrt(w) * math.cos(lat_rad)
-        return value_si * scale, "m"
     key = name if name in _DISPLAY_UNITS else name.split("_")[0]
     if key not in _DISPLAY_UNITS:
         return value_si, "SI"

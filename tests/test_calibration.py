@@ -12,22 +12,14 @@ import pytest
 
 import rotopt
 from rotopt import calibration, kalman, laws, motion
-from rotopt.imu import ImuErrors, ImuPrior, grade
+from rotopt.imu import grade
 
 BASE = motion.Stationary(lat_deg=58.0)
 FIELDS = tuple(f for f in kalman.STANDARD if f != "accel_scale")
 
 
 def _prior():
-    std = grade("navigation").std
-    return ImuPrior(
-        name="white",
-        std=ImuErrors(
-            **{f: getattr(std, f) for f in FIELDS},
-            gyro_arw_rad_per_sqrts=std.gyro_arw_rad_per_sqrts,
-            accel_vrw_mps_per_sqrts=std.accel_vrw_mps_per_sqrts,
-        ),
-    )
+    return calibration.white_noise_prior(grade("navigation"), FIELDS)
 
 
 @pytest.mark.slow

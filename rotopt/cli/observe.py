@@ -214,10 +214,15 @@ def run(args) -> int:
     if not np.all(np.isfinite(sigma)):
         raise ValueError("the covariance channel diverged (non-finite sigma); try a smaller --dt-s")
 
-    lat = float(base.initial_position[0])
     rows = observability.summary_rows(model, result)
+    # Latitude and longitude errors: their prior as given, in metres (N, E).
+    metres = {"dlat": float(model.nav_std[6]), "dlon": float(model.nav_std[7])}
     for r in rows:
-        r["prior_std"], r["prior_unit"] = report.datasheet_value(r["state"], r["prior_std_si"], lat)
+        name = r["state"].split(":")[-1]
+        shown = (
+            (metres[name], "m") if name in metres else report.datasheet_value(r["state"], r["prior_std_si"])
+        )
+        r["prior_std"], r["prior_unit"] = shown
     coef = [r for r in rows if "[" in r["state"]]
     n_good = sum(r["grade"] == "good" for r in coef)
     if som is not None:
