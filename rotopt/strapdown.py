@@ -2,13 +2,20 @@
 
 This is the independent check of the linear propagator: a navigation algorithm as a real
 rotating SINS runs it, fed with increments of the true sensor outputs corrupted by the same
-:class:`rotopt.ImuErrors`.
+:class:`rotopt.ImuErrors` coefficients through an error model of its own.
 
 * Truth: the motion and the law give ``omega_is^s(t)`` and ``f^s(t)`` at any time
   (:func:`rotopt.kinematics.kinematics`); each IMU interval's angle and velocity increments
   are their integrals by 3-point Gauss-Legendre quadrature (exact to degree 5). Sensor errors
   are evaluated at the same nodes and integrated with them, which is the same as integrating
   corrupted rates. The true position is integrated with the same quadrature.
+* The sensor errors of the truth are this module's own implementation of the review's
+  eqs (6)-(7), housing and rhumb drift (:func:`true_sensor_errors`), written from the SPEC
+  component by component: it reads the coefficients of :class:`rotopt.ImuErrors` as data and
+  shares no code with the propagator's error model (``ImuErrors.errors_at_s`` and the matrix
+  helpers). The signal derivatives the delays need are forward-mode time derivatives of the
+  truth's own ``omega_is^s(t)`` and ``f^s(t)``, not the kinematics' analytic ones. So the
+  comparison with the linear propagator checks the error model as well as the error dynamics.
 * Mechanization, in the rotating sensor frame, ENU navigation frame, update interval of two
   IMU samples: quaternion attitude with the two-sample coning correction, velocity with the
   rotation and two-sample sculling corrections, Earth and transport rate, WGS-84 gravity and
@@ -107,6 +114,65 @@ class SimulationResult(eqx.Module):
         return jnp.hypot(self.position_error_m[..., 0], self.position_error_m[..., 1])
 
 
+def true_sensor_errors(errors: ImuErrors, w, w_dot, f, f_dot, C_sb, C_sn):
+    """Gyro (rad/s) and accelerometer (m/s^2) output errors, sensor axes, of the truth.
+
+    An implementation of SPEC section 4 independent of :class:`rotopt.ImuErrors`' own
+    evaluation, written out per component. For the true rate ``w = omega_is^s``, specific force
+    ``f = f^s``, their time derivatives, and the DCMs ``C_sb`` (sensor to body) and ``C_sn``
+    (sensor to ENU)::
+
+        gyro_x = b_x + dMx w_x + Gxz w_y - Gxy w_z + kA_x |w_x| - tau_x w_dot_x + sum_j G_xj f_j
+        gyro_y = b_y - Gyz w_x + dMy w_y + Gyx w_z + kA_y |w_y| - tau_y w_dot_y + sum_j G_yj f_j
+        gyro_z = b_z + Gzy w_x - Gzx w_y + dMz w_z + kA_z |w_z| - tau_z w_dot_z + sum_j G_zj f_j
+                 (+ the housing drift h^b and the rhumb drift r^n, seen in sensor axes:
+                  C_sb^T h^b + C_sn^T r^n)
+        acc_x  = b_x + dMx f_x                         - tau_x f_dot_x + size_x
+        acc_y  = b_y - Ayz f_x + dMy f_y               - tau_y f_dot_y + size_y
+        acc_z  = b_z + Azy f_x - Azx f_y + dMz f_z     - tau_z f_dot_z + size_z
+
+    with the six gyro angles stored as ``(Gxz, Gxy, Gyz, Gyx, Gzy, Gzx)`` and the three
+    non-orthogonalities as ``(Ayz, Azy, Azx)``. A delay ``tau`` (output lags truth) gives
+    ``x(t - tau) - x(t) = -tau x_dot`` to first order. Size effect: the proof mass of
+    accelerometer ``i`` sits at ``r_i`` (row ``i`` of ``accel_lever_m``) and senses
+    ``f + w_dot x r_i + w x (w x r_i)``, whose centripetal part is ``w (w . r_i) - |w|^2 r_i``;
+    ``size_i`` is its component along axis ``i``.
+    """
+    gxz, gxy, gyz, gyx, gzy, gzx = (errors.gyro_axis_rad[i] for i in range(6))
+    ayz, azy, azx = (errors.accel_axis_rad[i] for i in range(3))
+    wx, wy, wz = w[0], w[1], w[2]
+    fx, fy = f[0], f[1]
+    gyro_axes = jnp.stack([gxz * wy - gxy * wz, -gyz * wx + gyx * wz, gzy * wx - gzx * wy])
+    gsens = sum(errors.gyro_gsens_rps_per_mps2[:, j] * f[j] for j in range(3))
+    housing = sum(C_sb[j, :] * errors.housing_drift_rps[j] for j in range(3))  # (C_sb^T h)
+    rhumb = sum(C_sn[j, :] * errors.rhumb_drift_rps[j] for j in range(3))  # (C_sn^T r)
+    gyro = (
+        errors.gyro_bias_rps
+        + errors.gyro_scale * w
+        + gyro_axes
+        + errors.gyro_asymmetry * jnp.abs(w)
+        - errors.gyro_delay_s * w_dot
+        + gsens
+        + housing
+        + rhumb
+    )
+    zero = 0.0 * fx
+    accel_axes = jnp.stack([zero, -ayz * fx, azy * fx - azx * fy])
+    r = errors.accel_lever_m
+    w_sq = wx * wx + wy * wy + wz * wz
+    size = jnp.stack(
+        [
+            w_dot[(i + 1) % 3] * r[i, (i + 2) % 3]
+            - w_dot[(i + 2) % 3] * r[i, (i + 1) % 3]
+            + w[i] * (wx * r[i, 0] + wy * r[i, 1] + wz * r[i, 2])
+            - w_sq * r[i, i]
+            for i in range(3)
+        ]
+    )
+    accel = errors.accel_bias_mps2 + errors.accel_scale * f + accel_axes - errors.accel_delay_s * f_dot + size
+    return gyro, accel
+
+
 def _sample(motion, law, errors, t0, dt, pos0, noise):
     """One IMU interval: ideal and corrupted ``(dtheta_rad, dvel_mps)``, and the true position
     at its end."""
@@ -114,13 +180,15 @@ def _sample(motion, law, errors, t0, dt, pos0, noise):
     w = jnp.asarray(_GAUSS_W) * dt
     rate0 = position_rate(pos0[0], pos0[2], motion.velocity_enu_mps(t0))
     node_pos = pos0[None, :] + (frac * dt)[:, None] * rate0[None, :]
-    kin = jax.vmap(lambda tt, p: kinematics(motion, law, tt, p[0], p[2]))(t0 + frac * dt, node_pos)
 
-    def errs(k):
-        dw, df = errors.errors_at_s(k)
-        return dw + k.C_sb.T @ errors.housing_drift_rps + k.C_sn.T @ errors.rhumb_drift_rps, df
+    def node(tt, p):
+        # The truth and its time derivative (tangent) at one quadrature node.
+        return jax.jvp(lambda u: kinematics(motion, law, u, p[0], p[2]), (tt,), (jnp.ones_like(tt),))
 
-    dw, df = jax.vmap(errs)(kin)
+    kin, kin_dot = jax.vmap(node)(t0 + frac * dt, node_pos)
+    dw, df = jax.vmap(true_sensor_errors, in_axes=(None, 0, 0, 0, 0, 0, 0))(
+        errors, kin.omega_s_rps, kin_dot.omega_s_rps, kin.f_s_mps2, kin_dot.f_s_mps2, kin.C_sb, kin.C_sn
+    )
     ideal = (w @ kin.omega_s_rps, w @ kin.f_s_mps2)
     corrupted = (ideal[0] + w @ dw + noise[:3] * dt, ideal[1] + w @ df + noise[3:] * dt)
     rates = jax.vmap(position_rate)(node_pos[:, 0], node_pos[:, 2], kin.v_n_mps)

@@ -1,5 +1,9 @@
 """The nonlinear mechanization against the linear propagator (an independent second method).
 
+The truth corrupts its IMU increments with its own error model
+(:func:`rotopt.strapdown.true_sensor_errors`), so the per-term agreement checks every
+deterministic error term of the propagator, g-sensitivity, housing and rhumb drift included.
+
 CI runs each agreement case over 30 min at 50 Hz; ``ROTOPT_FULL_HORIZON=1`` runs the issue's
 4 h at 100 Hz (``experiments/agreement.py`` prints the whole table).
 """
@@ -30,6 +34,11 @@ TERMS = {
     "asymmetry": dict(gyro_asymmetry_ppm=(10.0, 10.0, 10.0)),
     "delays": dict(gyro_delay_ms=(1.0, 1.5, 2.0), accel_delay_ms=(2.0, 1.0, 1.5)),
     "size effect": dict(accel_lever_mm=[[10.0, 5.0, -5.0], [-5.0, 10.0, 5.0], [5.0, -5.0, 10.0]]),
+    "g-sensitivity": dict(
+        gyro_gsens_dph_per_g=[[0.01, -0.02, 0.015], [0.02, 0.005, -0.01], [-0.015, 0.01, 0.02]]
+    ),
+    "housing drift": dict(housing_drift_dph=(0.01, -0.008, 0.012)),
+    "rhumb drift": dict(rhumb_drift_dph=(-0.008, 0.012, 0.01)),
 }
 FLOOR_M = 0.05  # numerical floor allowance of the comparison over the horizon, m
 
