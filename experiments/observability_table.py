@@ -40,7 +40,7 @@ def run(names, hours=24.0, vertical="free"):
             vertical=vertical,
         )
         try:
-            som = observability.stripped_observability(model)
+            som = observability.stripped_observability(model, duration_s=hours * 3600.0)
             som_row = {
                 "rank": som.rank,
                 "n": som.n_states,

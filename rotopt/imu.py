@@ -67,6 +67,60 @@ NOISE = {
 }
 CORRELATION = {"gyro_bias_tau_s": (), "accel_bias_tau_s": ()}
 _ALL = {**DETERMINISTIC, **NOISE, **CORRELATION}
+_SQRT_H = 60.0  # sqrt(3600 s)
+# datasheet keyword of ImuErrors.from_datasheet -> (field, SI units per datasheet unit, unit)
+_DATASHEET = {
+    "gyro_bias_dph": ("gyro_bias_rps", _DPH, "deg/h"),
+    "accel_bias_ug": ("accel_bias_mps2", _UG, "ug"),
+    "gyro_scale_ppm": ("gyro_scale", 1e-6, "ppm"),
+    "accel_scale_ppm": ("accel_scale", 1e-6, "ppm"),
+    "gyro_axis_arcsec": ("gyro_axis_rad", _ARCSEC, "arcsec"),
+    "accel_axis_arcsec": ("accel_axis_rad", _ARCSEC, "arcsec"),
+    "gyro_asymmetry_ppm": ("gyro_asymmetry", 1e-6, "ppm"),
+    "gyro_delay_ms": ("gyro_delay_s", 1e-3, "ms"),
+    "accel_delay_ms": ("accel_delay_s", 1e-3, "ms"),
+    "gyro_gsens_dph_per_g": ("gyro_gsens_rps_per_mps2", _DPH / _G0, "(deg/h)/g"),
+    "accel_lever_mm": ("accel_lever_m", 1e-3, "mm"),
+    "housing_drift_dph": ("housing_drift_rps", _DPH, "deg/h"),
+    "rhumb_drift_dph": ("rhumb_drift_rps", _DPH, "deg/h"),
+    "gyro_arw_dpsh": ("gyro_arw_rad_per_sqrts", _DEG / _SQRT_H, "deg/sqrt(h)"),
+    "accel_vrw_ug_per_sqrthz": ("accel_vrw_mps_per_sqrts", _UG, "ug/sqrt(Hz)"),
+    "gyro_bias_instability_dph": ("gyro_bias_instability_rps", _DPH, "deg/h"),
+    "accel_bias_instability_ug": ("accel_bias_instability_mps2", _UG, "ug"),
+    "gyro_bias_tau_s": ("gyro_bias_tau_s", 1.0, "s"),
+    "accel_bias_tau_s": ("accel_bias_tau_s", 1.0, "s"),
+    "gyro_rrw_dph_per_sqrth": ("gyro_rrw_rps_per_sqrts", _DPH / _SQRT_H, "deg/h/sqrt(h)"),
+    "accel_rrw_ug_per_sqrth": ("accel_rrw_mps2_per_sqrts", _UG / _SQRT_H, "ug/sqrt(h)"),
+}
+DATASHEET_UNITS = {key: unit for key, (_, _, unit) in _DATASHEET.items()}
+"""Datasheet keyword of :meth:`ImuErrors.from_datasheet` -> its unit."""
+
+DATASHEET_RANGES = {
+    "gyro_bias_dph": (0.0, 1e4),  # 2.8 deg/s: beyond the worst MEMS gyro
+    "accel_bias_ug": (0.0, 1e5),  # 0.1 g
+    "gyro_scale_ppm": (0.0, 1e5),  # 10 %
+    "accel_scale_ppm": (0.0, 1e5),
+    "gyro_axis_arcsec": (0.0, 1e4),  # 2.8 deg: the error model is linear in small angles
+    "accel_axis_arcsec": (0.0, 1e4),
+    "gyro_asymmetry_ppm": (0.0, 1e5),
+    "gyro_delay_ms": (0.0, 100.0),
+    "accel_delay_ms": (0.0, 100.0),
+    "gyro_gsens_dph_per_g": (0.0, 1e3),
+    "accel_lever_mm": (0.0, 1e3),  # 1 m
+    "housing_drift_dph": (0.0, 1e4),
+    "rhumb_drift_dph": (0.0, 1e4),
+    "gyro_arw_dpsh": (0.0, 10.0),
+    "accel_vrw_ug_per_sqrthz": (0.0, 1e4),
+    "gyro_bias_instability_dph": (0.0, 1e4),
+    "accel_bias_instability_ug": (0.0, 1e5),
+    "gyro_bias_tau_s": (1.0, 1e7),
+    "accel_bias_tau_s": (1.0, 1e7),
+    "gyro_rrw_dph_per_sqrth": (0.0, 1e3),
+    "accel_rrw_ug_per_sqrth": (0.0, 1e5),
+}
+"""Datasheet keyword -> ``(low, high)``: the physically meaningful range of a coefficient's
+magnitude (of a 1-sigma value for a prior), in the keyword's unit; the command line refuses
+values outside it. The library itself takes any finite value."""
 
 
 class ImuErrors(eqx.Module):
@@ -166,42 +220,27 @@ class ImuErrors(eqx.Module):
         deg/h/sqrt(h), ug/sqrt(h); correlation times in s. ``gyro_axis_arcsec`` orders the six
         angles ``(Gxz, Gxy, Gyz, Gyx, Gzy, Gzx)``, ``accel_axis_arcsec`` ``(Ayz, Azy, Azx)``.
         """
-
-        def f(name, value, scale):
+        given = locals()
+        fields = {}
+        for key, (name, scale, unit) in _DATASHEET.items():
             shape = _ALL[name]
-            arr = np.asarray(value, dtype=float)
+            try:
+                arr = np.asarray(given[key], dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{key}: expected numbers, {unit}, got {given[key]!r}") from None
             try:
                 arr = np.broadcast_to(arr, shape)
             except ValueError:
                 raise ValueError(
-                    f"{name}: expected a scalar or shape {shape} in datasheet units, got shape {arr.shape}"
+                    f"{key}: expected a scalar or shape {shape} in datasheet units ({unit}), got shape "
+                    f"{arr.shape} (field {name})"
                 ) from None
-            return arr * scale
-
-        sqrt_h = 60.0  # sqrt(3600 s)
-        return cls(
-            gyro_bias_rps=f("gyro_bias_rps", gyro_bias_dph, _DPH),
-            accel_bias_mps2=f("accel_bias_mps2", accel_bias_ug, _UG),
-            gyro_scale=f("gyro_scale", gyro_scale_ppm, 1e-6),
-            accel_scale=f("accel_scale", accel_scale_ppm, 1e-6),
-            gyro_axis_rad=f("gyro_axis_rad", gyro_axis_arcsec, _ARCSEC),
-            accel_axis_rad=f("accel_axis_rad", accel_axis_arcsec, _ARCSEC),
-            gyro_asymmetry=f("gyro_asymmetry", gyro_asymmetry_ppm, 1e-6),
-            gyro_delay_s=f("gyro_delay_s", gyro_delay_ms, 1e-3),
-            accel_delay_s=f("accel_delay_s", accel_delay_ms, 1e-3),
-            gyro_gsens_rps_per_mps2=f("gyro_gsens_rps_per_mps2", gyro_gsens_dph_per_g, _DPH / _G0),
-            accel_lever_m=f("accel_lever_m", accel_lever_mm, 1e-3),
-            housing_drift_rps=f("housing_drift_rps", housing_drift_dph, _DPH),
-            rhumb_drift_rps=f("rhumb_drift_rps", rhumb_drift_dph, _DPH),
-            gyro_arw_rad_per_sqrts=f("gyro_arw_rad_per_sqrts", gyro_arw_dpsh, _DEG / sqrt_h),
-            accel_vrw_mps_per_sqrts=f("accel_vrw_mps_per_sqrts", accel_vrw_ug_per_sqrthz, _UG),
-            gyro_bias_instability_rps=f("gyro_bias_instability_rps", gyro_bias_instability_dph, _DPH),
-            accel_bias_instability_mps2=f("accel_bias_instability_mps2", accel_bias_instability_ug, _UG),
-            gyro_rrw_rps_per_sqrts=f("gyro_rrw_rps_per_sqrts", gyro_rrw_dph_per_sqrth, _DPH / sqrt_h),
-            accel_rrw_mps2_per_sqrts=f("accel_rrw_mps2_per_sqrts", accel_rrw_ug_per_sqrth, _UG / sqrt_h),
-            gyro_bias_tau_s=gyro_bias_tau_s,
-            accel_bias_tau_s=accel_bias_tau_s,
-        )
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(
+                    f"{key}: coefficients must be finite, {unit}, got {given[key]!r} (field {name})"
+                )
+            fields[name] = arr * scale
+        return cls(**fields)
 
     def only(self, *names: str) -> "ImuErrors":
         """A copy keeping only the deterministic fields ``names`` (noise kept as is)."""
@@ -293,6 +332,15 @@ class ImuPrior(eqx.Module):
 
     name: str = eqx.field(static=True)
     std: ImuErrors
+
+    def __check_init__(self):
+        for n in (*DETERMINISTIC, *NOISE):
+            value = getattr(self.std, n)
+            if not isinstance(value, jax.core.Tracer) and np.any(np.asarray(value) < 0.0):
+                raise ValueError(
+                    f"std.{n}: a standard deviation or noise parameter must be non-negative, got "
+                    f"{np.asarray(value).tolist()}"
+                )
 
     def sample(self, key) -> ImuErrors:
         """One draw of the deterministic coefficients; noise parameters are copied."""

@@ -102,12 +102,22 @@ class SomResult(eqx.Module):
         return self.rank == self.n_states
 
 
-def dwell_times_s(law) -> np.ndarray:
-    """Middle of every dwell of one cycle of a flip law (one position at ``t = 0`` for no rotation)."""
+def dwell_times_s(law, duration_s: float | None = None) -> np.ndarray:
+    """Middle of every dwell of one cycle of a flip law (one position at ``t = 0`` for no rotation).
+
+    With ``duration_s`` (the horizon, s) only the dwells that begin within it, each at the
+    middle of its part within it: the positions a run of that length visits.
+    """
     if isinstance(law, NoRotation):
         return np.zeros(1)
     if isinstance(law, FlipSequence):
-        return np.asarray(law.dwell_midpoints_s())
+        mid = np.asarray(law.dwell_midpoints_s())
+        if duration_s is None:
+            return mid
+        half = 0.5 * np.broadcast_to(np.asarray(law.dwell_s), mid.shape)
+        start = mid - half
+        seen = start < duration_s
+        return np.minimum(mid, 0.5 * (start + duration_s))[seen]
     raise ValueError(
         f"law: the stripped observability matrix needs a law that dwells (flips or none), got "
         f"{type(law).__name__}; for continuous rotation use the covariance channel"
@@ -122,15 +132,16 @@ def _orth_rows(m, rtol):
     return vt[s > rtol * s[0]]
 
 
-def position_matrices(model: CalibrationModel):
-    """The scaled ``(A_j, H_j)`` of every dwell position of the model's law, and their times."""
+def position_matrices(model: CalibrationModel, duration_s: float | None = None):
+    """The scaled ``(A_j, H_j)`` of every dwell position of the model's law (those within the
+    horizon ``duration_s``, s, if given: see :func:`dwell_times_s`), and their times."""
     if model.reference.kind == "tandem":
         raise ValueError(
             "reference: the stripped observability matrix is implemented for one SINS (fixed or gnss)"
         )
     if not isinstance(model.motion, Stationary):
         raise ValueError("motion: the piecewise-constant analysis needs a fixed base (Stationary)")
-    times = dwell_times_s(model.law)
+    times = dwell_times_s(model.law, duration_s)
     pos = model.motion.initial_position
 
     @jax.jit
@@ -143,11 +154,15 @@ def position_matrices(model: CalibrationModel):
     return times, [np.asarray(a) for a, _ in mats], [np.asarray(h) for _, h in mats]
 
 
-def stripped_observability(model: CalibrationModel, rtol: float = 1e-9) -> SomResult:
-    """Rank of the stripped observability matrix ``[Q_1; ...; Q_r]`` over one cycle of the law."""
+def stripped_observability(
+    model: CalibrationModel, rtol: float = 1e-9, duration_s: float | None = None
+) -> SomResult:
+    """Rank of the stripped observability matrix ``[Q_1; ...; Q_r]`` over one cycle of the law,
+    or over the dwells that begin within the horizon ``duration_s`` (s) if it is given: a run
+    shorter than a cycle sees only some positions, and the rank says what that run can observe."""
     if not (math.isfinite(rtol) and 0.0 < rtol < 1.0):
         raise ValueError(f"rtol: must be in (0, 1), got {rtol}")
-    times, a_list, h_list = position_matrices(model)
+    times, a_list, h_list = position_matrices(model, duration_s)
     n = model.n_states
     eps_rtol = n * np.finfo(float).eps
     blocks = []

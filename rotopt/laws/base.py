@@ -87,6 +87,12 @@ class AbstractRotationLaw(eqx.Module):
         """Length of one full rotation cycle, s (``inf`` for laws without one)."""
         return jnp.inf
 
+    @property
+    def first_turn_s(self):
+        """Time by which the law has completed its first move (a flip, or a full turn or the
+        turn before the first reversal), s; ``None`` for a law that never turns."""
+        return None
+
     def axis_vectors(self):
         """Unit vectors ``(n_axes, 3)`` of the gimbal axes (nominal: basis axes)."""
         return axis_vectors(self.axes)
@@ -140,6 +146,10 @@ class MisalignedGimbals(AbstractRotationLaw):
     @property
     def period_s(self):
         return self.law.period_s
+
+    @property
+    def first_turn_s(self):
+        return self.law.first_turn_s
 
     def axis_vectors(self):
         idx = np.array([axis_index(a) for a in self.axes], dtype=int).reshape(-1)

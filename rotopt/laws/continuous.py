@@ -53,6 +53,11 @@ class ContinuousRotation(AbstractRotationLaw):
         return jax.vmap(self._one_axis, in_axes=(None, 0))(t, self.rate_rps)
 
     @property
+    def first_turn_s(self):
+        turn = self.turn_rad if self.reversal else 2.0 * jnp.pi
+        return jnp.max(turn / jnp.abs(self.rate_rps) + self.ramp_s)
+
+    @property
     def period_s(self):
         if not self.reversal:
             return jnp.inf

@@ -76,6 +76,11 @@ class FlipSequence(AbstractRotationLaw):
         dwell, flips = self._durations_s()
         return jnp.sum(dwell + flips)
 
+    @property
+    def first_turn_s(self):
+        dwell, flips = self._durations_s()
+        return dwell[0] + flips[0]
+
     def dwell_midpoints_s(self):
         """``(n_steps,)`` middle of each dwell of the first cycle, s (dwell ``j`` precedes flip ``j``)."""
         dwell, flips = self._durations_s()

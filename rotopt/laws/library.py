@@ -23,6 +23,7 @@ Overridable parameters (datasheet units):
 import math
 
 import jax.numpy as jnp
+import numpy as np
 
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.laws.continuous import ContinuousRotation
@@ -212,6 +213,17 @@ def _lookup(name):
     return _LIBRARY[name]
 
 
+def _check_number(key: str, value, scalar: bool) -> None:
+    """A law parameter must be a real number (``scalar``) or a 1-d list of them; named if not."""
+    try:
+        arr = np.asarray(value)
+    except ValueError:  # a ragged list
+        arr = None
+    if arr is None or arr.dtype.kind not in "iuf" or arr.ndim > (0 if scalar else 1):
+        what = "a number" if scalar else "a number or a list of numbers (one per gimbal)"
+        raise ValueError(f"{key}: expected {what}, got {value!r}")
+
+
 def get(name: str, **params) -> AbstractRotationLaw:
     """Build library law ``name``, overriding any of its default parameters."""
     builder, default, _ = _lookup(name)
@@ -220,13 +232,15 @@ def get(name: str, **params) -> AbstractRotationLaw:
         allowed = ", ".join(default) or "none"
         raise ValueError(f"{unknown[0]}: not a parameter of law {name!r} (parameters: {allowed})")
     p = {**default, **params}
+    for key, value in params.items():
+        _check_number(key, value, scalar=not isinstance(default[key], tuple))
     for key in _POSITIVE:
         if key in p and not (math.isfinite(float(p[key])) and float(p[key]) > 0.0):
             if key == "dwell_s" and float(p[key]) == 0.0:
                 continue
             raise ValueError(f"{key}: must be a finite positive number, got {p[key]!r}")
     if "rate_dps" in p:
-        rates = [float(r) for r in jnp.atleast_1d(jnp.asarray(p["rate_dps"], dtype=float))]
+        rates = [float(r) for r in np.atleast_1d(np.asarray(p["rate_dps"], dtype=float))]
         if not all(math.isfinite(r) and r != 0.0 for r in rates):
             raise ValueError(f"rate_dps: must be finite and non-zero, deg/s, got {p['rate_dps']!r}")
     return builder(**p)
