@@ -37,7 +37,8 @@ def position_error(records: Sequence[Mapping], path, title: str) -> None:
     (``horizontal_band_m`` ``(N, 2)`` of the records, see
     :func:`rotopt.report.horizontal_error_quantiles`) and the sampled realization (dashed).
 
-    Overlaid, ten such bands would hide one another, hence one panel per law.
+    Overlaid, ten such bands would hide one another, hence one panel per law. The first record
+    (the baseline ``none`` in :mod:`rotopt.cli.compare`) is drawn dashed above the others.
     """
     n = len(records)
     cols = 2 if n > 1 else 1
@@ -53,15 +54,22 @@ def position_error(records: Sequence[Mapping], path, title: str) -> None:
         rms = np.asarray(r["horizontal_rms_m"])[1:]
         band = np.asarray(r["horizontal_band_m"])[1:]
         sample = np.asarray(r["sample_horizontal_error_m"])[1:]
-        ax_all.plot(t_h, rms, color=color, lw=1.6, label=r["law"])
+        first = r is records[0]  # the baseline: drawn on top, dashed, so the others do not hide it
+        ax_all.plot(t_h, rms, color=color, lw=2.0 if first else 1.6, ls="--" if first else "-",
+                    zorder=3 if first else 2, label=r["law"])  # fmt: skip
         ax.fill_between(t_h, band[:, 0], band[:, 1], color=color, alpha=0.25, lw=0.0)
         ax.plot(t_h, rms, color=color, lw=1.5)
         ax.plot(t_h, np.where(sample > 0.0, sample, np.nan), color="0.15", lw=0.9, ls="--")
         ax.text(0.01, 0.94, r["law"], transform=ax.transAxes, va="top", fontsize=9, fontweight="bold")
         top = max(top, float(np.nanmax(band)), float(np.nanmax(sample)))
-    ax_all.set_yscale("log")
-    # Keep four decades below the largest error: the first minutes say little about a law.
-    ax_all.set_ylim(bottom=max(ax_all.get_ylim()[0], top / 1e4), top=top * 1.5)
+    if top > 0.0:
+        ax_all.set_yscale("log")
+        # Keep four decades below the largest error: the first minutes say little about a law.
+        ax_all.set_ylim(bottom=max(ax_all.get_ylim()[0], top / 1e4), top=top * 1.5)
+    else:  # a prior without errors: nothing to put on a log scale
+        ax_all.set_ylim(-1.0, 1.0)
+        ax_all.text(0.5, 0.5, "every error is zero (the prior has no error terms)", ha="center",
+                    transform=ax_all.transAxes)  # fmt: skip
     ax_all.set_xlim(0.0, float(np.asarray(records[0]["t_s"])[-1]) / 3600.0)
     ax_all.set_title("expected RMS of the prior (linear covariance), every law", fontsize=10)
     ax_all.set_ylabel("horizontal position error, m")
@@ -106,13 +114,17 @@ def term_budget(records: Sequence[Mapping], path, title: str, min_share: float =
 
     fig = Figure(figsize=(11.0, 1.2 + 0.55 * len(names)), layout="constrained")
     ax = fig.add_subplot()
-    # tab20's saturated colours first, then their light partners: neighbours stay distinct.
-    palette = [colormaps["tab20"](i) for i in (*range(0, 20, 2), *range(1, 20, 2))]
+    # tab20's saturated colours first, then their light partners: neighbours stay distinct. Its
+    # greys (14, 15) are left out: they are hard to tell apart from each other and from "other".
+    palette = [colormaps["tab20"](i) for i in (*range(0, 20, 2), *range(1, 20, 2)) if i not in (14, 15)]
     y = np.arange(len(names))
     left = np.zeros(len(names))
-    segments = [(share[:, i], term_label(fields[i]), palette[k % 20]) for k, i in enumerate(cols)]
+    segments = [(share[:, i], term_label(fields[i]), palette[k % len(palette)]) for k, i in enumerate(cols)]
     if np.any(other > 0):
         segments.append((other, "other", "0.75"))
+    if not np.any(total_var > 0):
+        ax.text(50.0, 0.5 * (len(names) - 1), "every term is zero (the prior has no error terms)",
+                ha="center", va="center")  # fmt: skip
     for width, label, color in segments:
         ax.barh(y, width, left=left, color=color, label=label, edgecolor="white", linewidth=0.5)
         for yi, x0, w in zip(y, left, width):
@@ -165,7 +177,10 @@ def simulation_errors(series: Mapping, path, title: str) -> None:
     for ax in (ax_pos, ax_vel, ax_att):
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.grid(True, alpha=0.4)
-        ax.legend(loc="upper left", fontsize=8, ncols=3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="upper left", fontsize=8, ncols=3)
+        else:  # every component zero throughout: an error-free IMU
+            ax.text(0.5, 0.5, "zero throughout", ha="center", va="center", transform=ax.transAxes)
     fig.suptitle(title)
     _save(fig, path)
 
@@ -178,8 +193,14 @@ def projected_errors(series: Mapping, path, title: str, integrated: bool = False
     review's Fig. 3), or with ``integrated=True`` their running time integrals (its Fig. 4b).
 
     ``series`` holds ``t_s`` ``(N,)`` and ``laws``: law name -> ``{"gyro_dph": (N, 3),
-    "accel_mps2": (N, 3)}`` (body axes; deg/h and m/s^2). Integrals are by the trapezoidal
-    rule, shown in deg and m/s. Two rows (gyro, accelerometer), one column per body axis.
+    "accel_mps2": (N, 3)}`` (body axes; deg/h and m/s^2) and optionally ``"period_s"`` (the
+    law's cycle, s; ``inf`` for none). Integrals are by the trapezoidal rule, shown in deg and
+    m/s. Two rows (gyro, accelerometer), one column per body axis.
+
+    Each law is drawn over its first cycle, the time axis in fractions of that cycle, so that a
+    short cycle (the 124 s of ``1axis-reversal``) is resolved next to a long one; a law without a
+    cycle (``none``) is drawn over the whole series, on top, black and dashed, so that the
+    baseline is not hidden under the others.
     """
     t_s = np.asarray(series["t_s"], dtype=float)
     fig = Figure(figsize=(13.0, 7.0), layout="constrained")
@@ -187,27 +208,40 @@ def projected_errors(series: Mapping, path, title: str, integrated: bool = False
     rows = (("gyro_dph", 1.0 / 3600.0, "gyro error", "deg/h", "deg"),
             ("accel_mps2", 1.0, "accelerometer error", "m/s²", "m/s"))  # fmt: skip
     laws_ = series["laws"]
+    spans, styles = {}, {}
+    for (name, data), color in zip(laws_.items(), _colors(len(laws_))):
+        period = float(data.get("period_s", np.inf))
+        cyclic = np.isfinite(period) and period <= t_s[-1] + 1e-9
+        spans[name] = period if cyclic else float(t_s[-1])
+        what = f"one {_duration_label(period)} cycle" if cyclic else f"{_duration_label(t_s[-1])}, no cycle"
+        style = dict(color=color, lw=1.0) if cyclic else dict(color="k", lw=1.6, ls="--", zorder=3)
+        styles[name] = {**style, "label": f"{name} ({what})"}
     for row, (key, to_int, what, unit, int_unit) in enumerate(rows):
         for col in range(3):
             ax = axes[row, col]
-            for (name, data), color in zip(laws_.items(), _colors(len(laws_))):
+            for name, data in laws_.items():
                 y = np.asarray(data[key], dtype=float)[:, col]
                 if integrated:
                     dt = np.diff(t_s)
                     y = np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * dt)]) * to_int
-                ax.plot(t_s / 60.0, y, color=color, lw=1.0, label=name)
+                keep = t_s <= spans[name] + 1e-9
+                ax.plot(t_s[keep] / spans[name], y[keep], **styles[name])
             ax.axhline(0.0, color="0.6", lw=0.6)
             ax.grid(True, alpha=0.4)
             label = f"∫ {what} dt, {int_unit}" if integrated else f"{what}, {unit}"
             ax.set_ylabel(label)
             ax.set_title(f"{'gyro' if row == 0 else 'accel'}, {_BODY_AXES[col]}", fontsize=10)
             if row == 1:
-                ax.set_xlabel("time, min")
-    axes[0, 0].set_xlim(0.0, float(t_s[-1]) / 60.0)
+                ax.set_xlabel("time, fraction of the law's cycle")
+    axes[0, 0].set_xlim(0.0, 1.0)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=9, title="law")
     fig.suptitle(title)
     _save(fig, path)
+
+
+def _duration_label(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 600.0 else f"{seconds / 60.0:.1f} min"
 
 
 HEADING_ZOOM_S = 1800.0  # heading figure: the right-hand panels show the last 30 min
@@ -252,6 +286,8 @@ def heading_error(records: Sequence[Mapping], path, title: str) -> None:
     _save(fig, path)
 
 
+_STYLES = ("-", "--", ":", "-.")
+_MARKERS = ("o", "s", "^", "v", "D", "x")
 _GRADE_BANDS = ((0.1, 0.5, "gold", "medium"), (0.5, 1.0, "darkorange", "low"))
 
 
@@ -271,8 +307,13 @@ def sigma_history(result, fields, labels, path, title: str, floor: float = 1e-3)
             ax.axhspan(lo, hi, color=color, alpha=0.15, lw=0)
         ax.axhspan(1.0, 1.6, color="tab:red", alpha=0.12, lw=0)
         cols = [i for i, lab in enumerate(labels) if lab.startswith(field + "[")]
-        for i, color in zip(cols, _colors(len(cols))):
-            ax.plot(t_h, np.maximum(sigma[:, i], low), color=color, lw=1.3, label=labels[i][len(field) :])
+        # Curves that coincide (at sigma ~ 1, unobservable) stay apart by their line styles and
+        # their markers, staggered in time.
+        every = max(1, t_h.size // 8)
+        for k, (i, color) in enumerate(zip(cols, _colors(len(cols)))):
+            ax.plot(t_h, np.maximum(sigma[:, i], low), color=color, lw=1.3, label=labels[i][len(field) :],
+                    ls=_STYLES[k % len(_STYLES)], marker=_MARKERS[k % len(_MARKERS)], ms=4,
+                    markevery=(k * every // max(1, len(cols)), every))  # fmt: skip
         ax.set_yscale("log")
         ax.set_ylim(low, 1.6)
         ax.set_title(term_label(field), fontsize=10)

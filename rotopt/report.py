@@ -4,6 +4,7 @@ Plain Python and NumPy only (no plotting, no progress bars), so notebooks can us
 """
 
 import contextlib
+import glob
 import json
 import math
 import os
@@ -15,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 NMI_M = 1852.0  # one international nautical mile, m
-HEADING_WINDOW_S = 7200.0  # heading oscillation: over the last 2 h of the sampled run
+HEADING_WINDOW_S = 7200.0  # heading oscillation: over the last 2 h of the sampled run at most
+HEADING_CYCLES = 3  # ... and over the last three rotation cycles of a law that has one
 _ARCSEC_PER_RAD = 180.0 / math.pi * 3600.0
 _UNIT_SUFFIX = re.compile(r"_(rps_per_mps2|rps|mps2|rad|s|m)$")
 
@@ -25,18 +27,42 @@ def atomic_path(path):
     """Yield a temporary path next to ``path``; on success it replaces ``path`` atomically.
 
     The temporary file lives in the same folder, so ``os.replace`` never crosses file systems
-    and a reader sees either the old file or the complete new one. On error it is removed.
+    and a reader sees either the old file or the complete new one; it is flushed to disk
+    (``fsync``) before the rename, so a crash after it cannot leave an empty file. On error it
+    is removed; temporary files of ``path`` left by a killed process are removed first.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale(path)
     tmp = path.parent / f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
     try:
         yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _remove_stale(path: Path) -> None:
+    """Remove the temporary files of :func:`atomic_path` for ``path`` whose process is gone."""
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        pid = tmp.name[len(path.name) + 2 :].split(".")[0]
+        if pid.isdigit() and not _running(int(pid)):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def write_text(path, text: str) -> None:
@@ -147,15 +173,35 @@ def heading_oscillation_arcsec(t_s, heading_error_rad, window_s: float = HEADING
     return max(resid) - min(resid)
 
 
-def summarize(records: Sequence[Mapping], hours: float, baseline: str = "none") -> list[dict]:
+def _heading_oscillation(record: Mapping, cycle_s: float | None):
+    """:func:`heading_oscillation_arcsec` of a record, over its last :data:`HEADING_CYCLES`
+    rotation cycles (``cycle_s``; at most :data:`HEADING_WINDOW_S`): over a longer window of a
+    short run the Schuler swing, not the oscillation at the rotation frequency, would set it.
+    ``None`` for a run shorter than one cycle, or without a heading series."""
+    if "sample_heading_error_rad" not in record:
+        return None
+    t = record["heading_t_s"]
+    if cycle_s is None:
+        return heading_oscillation_arcsec(t, record["sample_heading_error_rad"])
+    if float(t[-1]) - float(t[0]) < cycle_s:
+        return None
+    window = min(HEADING_WINDOW_S, HEADING_CYCLES * cycle_s)
+    return heading_oscillation_arcsec(t, record["sample_heading_error_rad"], window)
+
+
+def summarize(
+    records: Sequence[Mapping], hours: float, baseline: str = "none", cycles_s: Mapping | None = None
+) -> list[dict]:
     """Summary rows of per-law records (see :mod:`rotopt.cli`), in the records' order.
 
     Each record needs ``law``, ``description``, ``horizontal_rms_m`` (series),
     ``sample_horizontal_error_m`` (series) and ``term_final_rms_m`` (term -> m).
     ``improvement_over_none`` is the baseline's final RMS over the law's (``None`` without a
-    baseline record). ``heading_oscillation_arcsec`` is :func:`heading_oscillation_arcsec` of
-    the record's ``sample_heading_error_rad`` at its times ``heading_t_s`` (``None`` without
-    them).
+    baseline record, or where the law's RMS is zero: a prior without errors).
+    ``heading_oscillation_arcsec`` is :func:`heading_oscillation_arcsec` of the record's
+    ``sample_heading_error_rad`` at its times ``heading_t_s`` (``None`` without them): over the
+    last :data:`HEADING_CYCLES` cycles of the law, ``cycles_s[law]`` (s), where given (``None``
+    for a run shorter than one cycle), else over the last :data:`HEADING_WINDOW_S`.
     """
     base = next((r for r in records if r["law"] == baseline), None)
     base_rms = base["horizontal_rms_m"][-1] if base is not None else None
@@ -170,14 +216,10 @@ def summarize(records: Sequence[Mapping], hours: float, baseline: str = "none") 
                 "final_rms_m": rms,
                 "final_rms_nmi": rms / NMI_M,
                 "rms_nmi_per_h": rms / NMI_M / hours,
-                "improvement_over_none": None if base_rms is None else float(base_rms) / rms,
+                "improvement_over_none": None if base_rms is None or rms == 0.0 else float(base_rms) / rms,
                 "sample_final_error_m": float(r["sample_horizontal_error_m"][-1]),
                 "top_terms": [{"term": k, "rms_m": float(v)} for k, v in terms[:3]],
-                "heading_oscillation_arcsec": (
-                    heading_oscillation_arcsec(r["heading_t_s"], r["sample_heading_error_rad"])
-                    if "sample_heading_error_rad" in r
-                    else None
-                ),
+                "heading_oscillation_arcsec": _heading_oscillation(r, (cycles_s or {}).get(r["law"])),
             }
         )
     return rows

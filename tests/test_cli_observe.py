@@ -55,6 +55,18 @@ def test_tandem_and_gnss_references(tmp_path):
     assert gnss["config"]["motion"]["kind"] == "ship" and gnss["som"]["rank"] is None
 
 
+def test_som_covers_only_the_dwells_within_the_horizon(tmp_path, capsys):
+    """A calibration law that never leaves its first position in 1 h: the SOM is that of one
+    position (as for no rotation), not the full rank of its 24-position cycle, and says so."""
+    still = _observe(tmp_path / "still", "--law", "2axis-calib", "--law-param", "dwell_s=1e5")
+    none = _observe(tmp_path / "none", "--law", "none")
+    assert still["som"]["dwell_times_s"] == [1800.0] and still["som"]["dwells_per_cycle"] == 24
+    assert still["som"]["rank"] == none["som"]["rank"] < still["som"]["n_states"]
+    captured = capsys.readouterr()
+    assert "over the 1 of 24 dwell positions within 1 h" in captured.out
+    assert "rotopt: warning: law '2axis-calib' completes its first turn only after" in captured.err
+
+
 def test_continuous_law_gets_a_note_instead_of_a_som(tmp_path):
     record = _observe(tmp_path, "--law", "1axis-continuous", "--hours", "0.5")
     assert record["som"]["rank"] is None and "dwell" in record["som"]["note"]

@@ -51,7 +51,8 @@ def test_compare_writes_projected_and_heading_figures(compared, capsys):
 def test_heading_series_resolves_a_short_rotation_cycle(compared):
     """The saved heading error of 1axis-reversal (124 s cycle) keeps its oscillation: against
     the same realization saved at every 2 s step, the 10 s series is that run's every fifth
-    sample and keeps 90 % of its peak-to-peak; a 60 s series (the old spacing) would not."""
+    sample and keeps 90 % of its peak-to-peak; a 60 s series (the old spacing) would not. The
+    peak-to-peak is over the law's last three cycles, as the summary measures it."""
     out = compared
     record = json.loads((out / "laws" / "1axis-reversal.json").read_text())
     prior = imu.ImuPrior(name="asymmetry", std=imu.ImuErrors.from_datasheet(gyro_asymmetry_ppm=100.0))
@@ -61,13 +62,14 @@ def test_heading_series_resolves_a_short_rotation_cycle(compared):
     t, psi = np.asarray(ref.t_s), np.asarray(ref.attitude_error_rad[:, 2])
     np.testing.assert_allclose(record["heading_t_s"], t[::5], rtol=0.0, atol=1e-9)
     np.testing.assert_allclose(record["sample_heading_error_rad"], psi[::5], rtol=1e-9, atol=1e-15)
-    full = report.heading_oscillation_arcsec(t, psi)
+    window = report.HEADING_CYCLES * cli.compare._cycle_s("1axis-reversal")
+    full = report.heading_oscillation_arcsec(t, psi, window)
     row = next(
         r for r in json.loads((out / "summary.json").read_text())["laws"] if r["law"] == "1axis-reversal"
     )
     assert full > 1.0  # arcsec: an oscillation to resolve
     assert row["heading_oscillation_arcsec"] > 0.9 * full
-    assert report.heading_oscillation_arcsec(t[::30], psi[::30]) < 0.7 * full
+    assert report.heading_oscillation_arcsec(t[::30], psi[::30], window) < 0.7 * full
 
 
 @pytest.mark.slow

@@ -16,6 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rotopt import imu, laws, motion
+from rotopt.cli.limits import check_datasheet, check_law_params, fail, in_range, warn
 
 DATASHEET_KEYS = tuple(inspect.signature(imu.ImuErrors.from_datasheet).parameters)
 ARCSEC_PER_RAD = 180.0 / math.pi * 3600.0
@@ -26,11 +27,6 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message):
         fail(message)
-
-
-def fail(message: str):
-    print(f"rotopt: error: {' '.join(message.split())}", file=sys.stderr)
-    raise SystemExit(2)
 
 
 def law_list(text: str) -> list[str]:
@@ -96,7 +92,7 @@ def check_divides(option: str, step_s: float, save_dt_s: float, what: str = "",
 def horizon_s(hours: float, save_dt_s: float) -> float:
     """``--hours`` as seconds, checked to be a positive whole multiple of ``--save-dt-s``."""
     hours = positive("hours", hours, "hours")
-    save_dt_s = positive("save-dt-s", save_dt_s, "seconds")
+    save_dt_s = in_range("save-dt-s", save_dt_s)
     saves = hours * 3600.0 / save_dt_s
     if round(saves) < 1 or abs(saves - round(saves)) > 1e-9 * saves:
         fail(f"--hours: must be a whole multiple of --save-dt-s ({save_dt_s:g} s), got {hours:g} h")
@@ -105,20 +101,16 @@ def horizon_s(hours: float, save_dt_s: float) -> float:
 
 def check_motion(args) -> None:
     """Validate the motion options and fill in the ship's defaults."""
-    if not (math.isfinite(args.lat_deg) and -89.0 <= args.lat_deg <= 89.0):
-        fail(f"--lat-deg: latitude must be within [-89, 89] deg, got {args.lat_deg}")
-    if not math.isfinite(args.lon_deg):
-        fail(f"--lon-deg: longitude must be finite, deg, got {args.lon_deg}")
+    in_range("lat-deg", args.lat_deg)
+    in_range("lon-deg", args.lon_deg)
     for option, value in (("speed-kn", args.speed_kn), ("course-deg", args.course_deg)):
         if args.motion != "ship" and value is not None:
             fail(f"--{option}: applies to --motion ship only")
     if args.motion == "ship":
         args.speed_kn = 10.0 if args.speed_kn is None else args.speed_kn
         args.course_deg = 0.0 if args.course_deg is None else args.course_deg
-        if not (math.isfinite(args.speed_kn) and args.speed_kn >= 0.0):
-            fail(f"--speed-kn: must be a finite non-negative speed, knots, got {args.speed_kn}")
-        if not math.isfinite(args.course_deg):
-            fail(f"--course-deg: must be finite, deg, got {args.course_deg}")
+        in_range("speed-kn", args.speed_kn)
+        in_range("course-deg", args.course_deg)
 
 
 def positive(option: str, value: float, unit: str) -> float:
@@ -143,11 +135,26 @@ def build_law(name: str, pairs):
     for key, value in params.items():
         if key in default and not isinstance(default[key], tuple | list) and isinstance(value, list):
             fail(f"--law-param {key}: expected one number, got {len(value)}")
+    check_law_params(params)
     try:
         law = laws.get(name, **params)
     except ValueError as err:
         fail(f"--law-param {err}")
     return law, {**default, **params}
+
+
+def law_label(name: str, pairs) -> str:
+    """Law ``name`` with its ``--law-param`` overrides, for titles: ``1axis-4pos (dwell_s=60)``."""
+    given = ", ".join(f"{key}={value}" for key, value in pairs)
+    return f"{name} ({given})" if given else name
+
+
+def warn_if_still(name: str, law, duration_s: float) -> None:
+    """Warn when law ``name`` does not complete its first move within the horizon."""
+    first_s = law.first_turn_s
+    if first_s is not None and float(first_s) > duration_s:
+        warn(f"law {name!r} completes its first turn only after {float(first_s):.4g} s, beyond the "
+             f"{duration_s:g} s horizon: the IMU does not rotate in this run")  # fmt: skip
 
 
 def toml_coefficients(path: Path) -> dict:
@@ -169,6 +176,11 @@ def toml_coefficients(path: Path) -> dict:
     for key, value in table.items():
         if not numbers(value, 2):
             fail(f"--imu-file {path}: {key}: expected a finite number or an array of them, got {value!r}")
+    errors = [v for k, v in table.items() if not k.endswith("_tau_s")]
+    if not any(np.any(np.asarray(v, dtype=float) != 0.0) for v in errors):
+        what = "names no coefficient" if not table else "gives every error coefficient as zero"
+        warn(f"--imu-file {path}: {what}: every error term is zero (a perfect IMU, "
+             "whose errors are zero up to the engines' own numerical error)")  # fmt: skip
     return table
 
 
@@ -182,6 +194,7 @@ def datasheet_imu(coefficients: dict, where: str) -> imu.ImuErrors:
         except ValueError as err:
             reason = re.sub(r"^\w+: ", "", str(err))  # the SI field name it starts with
             fail(f"{where} {key}: {reason}")
+    check_datasheet(coefficients, where)
     return imu.ImuErrors.from_datasheet(**coefficients)
 
 

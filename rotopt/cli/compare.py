@@ -26,8 +26,9 @@ or 1-sigma datasheet values from a TOML file, ``--imu-file``) on a fixed base or
 * ``heading_error.png``: heading error (``+phi_U``) of the sampled realization per law, saved
   every :data:`HEADING_DT_S` (10 s, so that the 124 s cycle of ``1axis-reversal`` is
   resolved), with a zoom on the last 30 min; the rows' ``heading_oscillation_arcsec`` is
-  its peak-to-peak about a straight-line fit over the last 2 h
-  (:func:`rotopt.report.heading_oscillation_arcsec`).
+  its peak-to-peak about a straight-line fit over the last three rotation cycles of the law
+  (:func:`_cycle_s`; at most 2 h; ``None`` on a run shorter than one cycle; the last 2 h for
+  ``none``) (:func:`rotopt.report.heading_oscillation_arcsec`).
 * ``laws/<name>.json``: one cache record per completed law (its ``key`` says what it was
   computed for: prior and its values, motion, grid, seed); a rerun with the same settings
   loads it instead of recomputing. A record holds the series on the 60 s grid (``t_s``,
@@ -64,7 +65,9 @@ from rotopt.cli.common import (
     check_motion,
     fail,
     law_list,
+    warn_if_still,
 )
+from rotopt.cli.limits import SECONDS_PER_STEP, check_run_size, in_range, output_folder, seed
 from rotopt.kinematics import kinematics
 
 SAVE_DT_S = 60.0
@@ -91,7 +94,7 @@ def add_parser(sub) -> None:
     c.add_argument("--dt-s", type=float, default=1.0,
                    help=f"integration step, s (divides {HEADING_DT_S:g}; default 1)")  # fmt: skip
     c.add_argument("--out", type=Path, default=Path("rotopt-out/compare"), help="output folder")
-    c.add_argument("--seed", type=int, default=0, help="seed of the sampled realization (default 0)")
+    c.add_argument("--seed", type=seed, default=0, help="seed of the sampled realization (default 0)")
     c.add_argument("--fresh", action="store_true", help="ignore cached per-law results")
 
 
@@ -102,14 +105,19 @@ def _check_compare(args) -> list[str]:
     minutes = args.hours * 60.0
     if abs(minutes - round(minutes)) > 1e-9 * max(1.0, minutes):
         fail(f"--hours: must be a whole number of minutes (results are saved every minute), got {args.hours}")
-    if not (math.isfinite(args.dt_s) and args.dt_s > 0.0):
-        fail(f"--dt-s: must be a positive number of seconds, got {args.dt_s}")
-    check_divides("dt-s", args.dt_s, HEADING_DT_S)
+    check_divides("dt-s", in_range("dt-s", args.dt_s), HEADING_DT_S)
     names = list(args.laws or laws.names())
     for name in names:
         laws.get(name)  # raises ValueError naming the valid laws
     if BASELINE not in names:
         names.insert(0, BASELINE)
+    duration_s = round(args.hours * 60.0) * 60.0
+    # Per law: the covariance's 60 s series (about 30 values a save, the terms included) and
+    # the realization's 10 s series (about 12).
+    values = len(names) * (duration_s / SAVE_DT_S * 30.0 + duration_s / HEADING_DT_S * 12.0)
+    steps = len(names) * duration_s / args.dt_s
+    check_run_size(f"--hours {args.hours:g} at --dt-s {args.dt_s:g} for {len(names)} laws", steps,
+                   SECONDS_PER_STEP["compare"], values)  # fmt: skip
     return names
 
 
@@ -156,11 +164,25 @@ def _cached_or_computed(name, config, args, prior, base, duration_s, cache) -> d
     record = None if args.fresh else report.read_json(path)
     if isinstance(record, dict) and record.get("key") == key:
         return record
+    if not args.fresh and path.exists() and not isinstance(record, dict):
+        print(f"rotopt: note: {path} is unreadable (an interrupted write?); recomputing law {name!r}",
+              file=sys.stderr)  # fmt: skip
     t0 = time.perf_counter()
     record = {"key": key, **_evaluate(name, prior, base, duration_s, args.dt_s, args.seed)}
     record["wall_s"] = time.perf_counter() - t0
     report.write_json(path, record)
     return record
+
+
+def _cycle_s(name: str) -> float | None:
+    """The rotation cycle of library law ``name``, s: its period, or for a law without one (one
+    way, or gimbals at different rates) the time of its first full turn; ``None`` for ``none``."""
+    law = laws.get(name)
+    period = float(law.period_s)
+    if math.isfinite(period):
+        return period
+    first = law.first_turn_s
+    return None if first is None else float(first)
 
 
 PROJECTED_LAWS = ("none", "2axis-16pos", "1axis-reversal")
@@ -186,9 +208,10 @@ def _projected_sensor_errors(lat_deg: float, dt_s: float = 1.0) -> dict:
     span = min(max(finite), PROJECTED_MAX_S) if finite else 3600.0
     t = np.arange(0.0, span + 0.5 * dt_s, dt_s)
     out = {"t_s": t, "laws": {}}
-    for name, law in built.items():
+    for (name, law), period in zip(built.items(), periods):
         dw_b, df_b = _body_axis_errors(law, errors, base, jax.numpy.asarray(t))
-        out["laws"][name] = {"gyro_dph": np.asarray(dw_b) / _DPH, "accel_mps2": np.asarray(df_b)}
+        out["laws"][name] = {"gyro_dph": np.asarray(dw_b) / _DPH, "accel_mps2": np.asarray(df_b),
+                             "period_s": period}  # fmt: skip
     return out
 
 
@@ -211,6 +234,9 @@ def run(args) -> int:
     prior, prior_record, prior_label = build_prior(args)
     base, motion_record, motion_label = build_motion(args)
     duration_s = round(args.hours * 60.0) * 60.0
+    for name in names:
+        warn_if_still(name, laws.get(name), duration_s)
+    out = output_folder(args.out)
     config = {
         "prior": prior_record,
         "motion": motion_record,
@@ -223,7 +249,6 @@ def run(args) -> int:
         "rotopt_version": rotopt.__version__,
         "record_version": 3,  # records hold horizontal_cov_m2, the band and a 10 s heading series
     }
-    out = Path(args.out)
     cache = out / "laws"
     records = []
     try:
@@ -235,7 +260,7 @@ def run(args) -> int:
         print(f"rotopt: interrupted; {len(records)} completed law(s) are cached in {cache}", file=sys.stderr)
         return 130
 
-    rows = report.summarize(records, args.hours, baseline=BASELINE)
+    rows = report.summarize(records, args.hours, baseline=BASELINE, cycles_s={n: _cycle_s(n) for n in names})
     table = report.markdown_table(rows, args.hours)
     where = f"{prior_label}, {motion_label}, {args.hours:g} h"
     report.write_json(out / "summary.json", {"config": {**config, "laws": names}, "laws": rows})

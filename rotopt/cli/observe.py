@@ -36,9 +36,11 @@ from rotopt.cli.common import (
     check_motion,
     fail,
     horizon_s,
-    positive,
+    law_label,
     stage,
+    warn_if_still,
 )
+from rotopt.cli.limits import SECONDS_PER_STEP, check_run_size, in_range, output_folder
 
 REFERENCE_NOISE = {"fixed": (0.1, 0.005), "gnss": (2.0, 0.05), "tandem": (0.01, 0.001)}
 """Default reference noise per kind: position 1-sigma (m), velocity 1-sigma (m/s)."""
@@ -128,8 +130,8 @@ def _check(args) -> float:
     """Validate the grid and reference options; returns the horizon, s."""
     check_motion(args)
     duration_s = horizon_s(args.hours, args.save_dt_s)
-    interval = positive("interval-s", args.interval_s, "seconds")
-    check_divides("dt-s", positive("dt-s", args.dt_s, "seconds"), interval, of="the measurement interval")
+    interval = in_range("interval-s", args.interval_s)
+    check_divides("dt-s", in_range("dt-s", args.dt_s), interval, of="the measurement interval")
     check_divides("interval-s", interval, args.save_dt_s)
     if args.reference == "fixed" and args.motion != "stationary":
         fail("--reference: 'fixed' (site coordinates) needs --motion stationary; use gnss or tandem")
@@ -140,7 +142,7 @@ def _check(args) -> float:
     for option in ("position_std_m", "velocity_std_mps"):
         value = getattr(args, option)
         if value is not None:
-            positive(option.replace("_", "-"), value, "m" if option.endswith("_m") else "m/s")
+            in_range(option.replace("_", "-"), value)
     return duration_s
 
 
@@ -172,10 +174,17 @@ def _rows_markdown(rows, hours: float) -> str:
 def run(args) -> int:
     duration_s = _check(args)
     fields = _fields(args.states)
+    n_states = (2 if args.reference == "tandem" else 1) * (9 + len(kalman.coefficient_labels(fields)))
+    # The covariance channel's cost grows with the square of the states (30 in the measurement).
+    per_step = SECONDS_PER_STEP["observe"] * (n_states / 30.0) ** 2
+    grid = f"--hours {args.hours:g} at --dt-s {args.dt_s:g} with {n_states} states"
+    check_run_size(grid, duration_s / args.dt_s, per_step, duration_s / args.save_dt_s * (n_states + 2))
     law, law_params = build_law(args.law, args.law_param)
     prior, prior_record, prior_label = build_prior(args)
     base, motion_record, motion_label = build_motion(args)
     reference, reference_record = _reference(args)
+    warn_if_still(args.law, law, duration_s)
+    out = output_folder(args.out)
     if args.vertical is None:
         args.vertical = "held" if reference.kind == "tandem" else "free"
     model = kalman.CalibrationModel(
@@ -204,7 +213,7 @@ def run(args) -> int:
         if reference.kind != "tandem" and args.motion == "stationary":
             try:
                 with stage("stripped observability matrix", wall_s):
-                    som = observability.stripped_observability(model, rtol=args.rtol)
+                    som = observability.stripped_observability(model, args.rtol, duration_s)
             except ValueError as err:  # a law without dwells: the SOM does not apply
                 som_note = str(err)
     except KeyboardInterrupt:
@@ -233,15 +242,17 @@ def run(args) -> int:
             "gap": som.gap if math.isfinite(som.gap) else None,
             "singular_values": som.singular_values.tolist(),
             "dwell_times_s": som.dwell_times_s.tolist(),
+            "dwells_per_cycle": len(observability.dwell_times_s(law)),
+            "covers": "the dwell positions that begin within the horizon",
             "unobservable": [lab for lab, s in zip(som.labels, som.unobservable_share) if s > 0.99],
             "unobservable_share": dict(zip(som.labels, som.unobservable_share.tolist())),
         }
     else:
         som_record = {"rank": None, "note": som_note}
 
-    out = Path(args.out)
     where = (
-        f"{args.law}, {prior_label}, {motion_label}, {args.reference} reference every {args.interval_s:g} s"
+        f"{law_label(args.law, args.law_param)}, {prior_label}, {motion_label}, {args.reference} reference "
+        f"every {args.interval_s:g} s"
     )
     table = _rows_markdown(rows, args.hours)
     report.write_json(
@@ -256,7 +267,8 @@ def run(args) -> int:
             "wall_s": wall_s,
         },
     )
-    report.write_text(out / "time_to_good.md", f"# rotopt observe: {where}, {args.hours:g} h\n\n{table}")
+    where = f"{where}, {args.hours:g} h"
+    report.write_text(out / "time_to_good.md", f"# rotopt observe: {where}\n\n{table}")
     n_block = model.n_block
     block_labels = [lab.split(":")[-1] for lab in model.labels[:n_block]]
     series = {"t_s": np.asarray(result.t_s), "sigma_ratio": sigma[:, :n_block]}
@@ -266,13 +278,20 @@ def run(args) -> int:
     )
     written = ["time_to_good.json", "time_to_good.md", "sigma.png"]
     if som is not None:
-        title = f"Stripped observability matrix, {args.law} ({len(som.dwell_times_s)} dwells)"
+        title = (
+            f"Stripped observability matrix, {law_label(args.law, args.law_param)}: the "
+            f"{len(som.dwell_times_s)} of {som_record['dwells_per_cycle']} dwells within {args.hours:g} h"
+        )
         plots.som_singular_values(som.singular_values, som.rank, som.rtol, out / "som.png", title)
         written.append("som.png")
     print(table, end="")
     print(f"{n_good}/{len(coef)} coefficients good after {args.hours:g} h")
     if som is not None:
         hidden = ", ".join(som_record["unobservable"]) or "none"
-        print(f"SOM rank {som.rank}/{som.n_states} (rtol {som.rtol:g}); unobservable: {hidden}")
+        seen = f"the {len(som.dwell_times_s)} of {som_record['dwells_per_cycle']} dwell positions"
+        print(
+            f"SOM rank {som.rank}/{som.n_states} (rtol {som.rtol:g}) over {seen} within {args.hours:g} h; "
+            f"unobservable: {hidden}"
+        )
     print(f"rotopt: wrote {out}/{', '.join(written)}", file=sys.stderr)
     return 0

@@ -18,7 +18,6 @@ datasheet units, the keyword names of :meth:`rotopt.ImuErrors.from_datasheet`, g
 
 import argparse
 import dataclasses
-import math
 import sys
 from pathlib import Path
 
@@ -39,11 +38,13 @@ from rotopt.cli.common import (
     fail,
     horizon_s,
     key_value,
-    positive,
+    law_label,
     stage,
     toml_coefficients,
     unique_pairs,
+    warn_if_still,
 )
+from rotopt.cli.limits import SECONDS_PER_STEP, check_run_size, in_range, output_folder, seed
 from rotopt.strapdown import simulate as simulate_nonlinear
 
 SAVE_DT_S = 60.0
@@ -72,7 +73,7 @@ def add_parser(sub) -> None:
                         "accel_bias_ug=20,0,0); unnamed terms are zero; repeatable")  # fmt: skip
     source.add_argument("--imu-file", type=Path, default=None, metavar="TOML",
                         help="TOML file of datasheet coefficients (top level or an [imu] table)")  # fmt: skip
-    s.add_argument("--seed", type=int, default=0, help="seed of the grade draw and the noise (default 0)")
+    s.add_argument("--seed", type=seed, default=0, help="seed of the grade draw and the noise (default 0)")
     s.add_argument("--noise", action=argparse.BooleanOptionalAction, default=True,
                    help="add one realization of the IMU's noise terms (default: on)")  # fmt: skip
     add_motion_options(s)
@@ -101,14 +102,18 @@ def _check_simulate(args) -> float:
         if args.imu_rate_hz is not None:
             fail("--imu-rate-hz: applies to --engine nonlinear only (the linear engine steps by --dt-s)")
         args.dt_s = 1.0 if args.dt_s is None else args.dt_s
-        check_divides("dt-s", positive("dt-s", args.dt_s, "seconds"), save_dt_s)
+        check_divides("dt-s", in_range("dt-s", args.dt_s), save_dt_s)
+        steps, per_step = duration_s / args.dt_s, SECONDS_PER_STEP["simulate linear"]
     else:
         if args.dt_s is not None:
             fail("--dt-s: applies to --engine linear only (the nonlinear engine runs at --imu-rate-hz)")
-        rate = args.imu_rate_hz = 100.0 if args.imu_rate_hz is None else args.imu_rate_hz
-        if not (math.isfinite(rate) and 1.0 <= rate <= 10000.0):
-            fail(f"--imu-rate-hz: must be within [1, 10000] Hz, got {rate}")
+        rate = 100.0 if args.imu_rate_hz is None else args.imu_rate_hz
+        rate = args.imu_rate_hz = in_range("imu-rate-hz", rate)
         check_divides("imu-rate-hz", 2.0 / rate, save_dt_s, "two IMU samples (one mechanization update) ")
+        steps, per_step = duration_s * rate, SECONDS_PER_STEP["simulate nonlinear"]
+    step = f"--dt-s {args.dt_s:g}" if args.engine == "linear" else f"--imu-rate-hz {args.imu_rate_hz:g}"
+    # About 12 values a saved time (position, velocity, attitude errors, horizontal, time).
+    check_run_size(f"--hours {args.hours:g} at {step}", steps, per_step, duration_s / save_dt_s * 12.0)
     return duration_s
 
 
@@ -176,6 +181,8 @@ def run(args) -> int:
     law, law_params = build_law(args.law, args.law_param)
     errors, key, imu_record, imu_label = _build_imu(args)
     base, motion_record, motion_label = build_motion(args)
+    warn_if_still(args.law, law, duration_s)
+    out = output_folder(args.out)
     engine = {"engine": args.engine}
     if args.engine == "linear":
         engine["dt_s"] = args.dt_s
@@ -218,7 +225,6 @@ def run(args) -> int:
         "horizontal_error_m": float(horizontal[peak]),
         "horizontal_error_nmi": float(horizontal[peak]) / report.NMI_M,
     }
-    out = Path(args.out)
     written = ["result.json", "errors.png"]
     if args.csv:
         report.write_text(out / "errors.csv", _csv_text(series))
@@ -227,7 +233,8 @@ def run(args) -> int:
         with report.atomic_path(out / "errors.npz") as tmp, open(tmp, "wb") as f:
             np.savez(f, **series)
         written.append("errors.npz")
-    title = f"{args.law}, {imu_label}, {motion_label}: {args.engine} engine, {args.hours:g} h"
+    law_text = law_label(args.law, args.law_param)
+    title = f"{law_text}, {imu_label}, {motion_label}: {args.engine} engine, {args.hours:g} h"
     plots.simulation_errors(series, out / "errors.png", title)
     record = {"config": config, "final": final, "max_horizontal": max_horizontal, "wall_s": wall_s}
     report.write_json(out / "result.json", record)
