@@ -59,7 +59,10 @@ def scan_saved(step, carry0, n_saves, save_every, save):
 
 
 def time_grid(duration_s, dt_s, save_dt_s=None):
-    """Validate a horizon and return ``(n_saves, save_every)`` as Python ints."""
+    """Validate a horizon and return ``(n_saves, save_every)`` as Python ints.
+
+    ``duration_s`` must be a whole multiple of ``save_dt_s`` and ``save_dt_s`` of ``dt_s``, to
+    a relative 1e-9 (float rounding); anything further off the grid is refused, not rounded."""
     for name, value in (("duration_s", duration_s), ("dt_s", dt_s)):
         if isinstance(value, jax.core.Tracer):
             raise ValueError(f"{name}: must be a concrete number of seconds (it sets array shapes)")
@@ -74,7 +77,8 @@ def time_grid(duration_s, dt_s, save_dt_s=None):
             f"save_dt_s: must be a whole multiple of dt_s={dt_s} s, got {save_dt_s} s"
         )
     n_saves = round(float(duration_s) / float(save_dt_s))
-    if n_saves < 1 or abs(n_saves * float(save_dt_s) - float(duration_s)) > 1e-6 * float(duration_s):
+    # Only float rounding is forgiven: a horizon off the grid by more is an error, not rounded.
+    if n_saves < 1 or abs(n_saves * float(save_dt_s) - float(duration_s)) > 1e-9 * float(duration_s):
         raise ValueError(
             f"duration_s: must be a whole multiple of save_dt_s={save_dt_s} s, got {duration_s} s"
         )

@@ -282,6 +282,20 @@ def test_law_parameter_errors_name_the_parameter(law, kwargs, name):
         laws.get(law, **kwargs)
 
 
+@pytest.mark.parametrize("off", [5e-7, 1e-8, -3e-7])
+def test_horizon_off_the_step_grid_is_refused_not_rounded(off):
+    """A horizon 1e-8 .. 5e-7 (relative) off the save grid was silently rounded to the grid."""
+    import rotopt
+    from rotopt import motion
+    from rotopt.integrate import time_grid
+
+    with pytest.raises(ValueError, match="duration_s: must be a whole multiple of save_dt_s"):
+        rotopt.propagate(laws.get("none"), rotopt.ImuErrors(), motion.Stationary(lat_deg=58.0),
+                         duration_s=3600.0 * (1.0 + off), dt_s=1.0, save_dt_s=60.0)  # fmt: skip
+    # Float rounding of a whole multiple is still accepted (0.1 h is not exact in binary).
+    assert time_grid(0.1 * 3600.0 * 7.0, 1.0, 60.0) == (42, 60)
+
+
 def test_prior_refuses_negative_standard_deviations():
     with pytest.raises(ValueError, match="std.gyro_scale: .*non-negative"):
         imu.ImuPrior(name="bad", std=imu.ImuErrors.from_datasheet(gyro_scale_ppm=(1.0, -1.0, 1.0)))
