@@ -33,11 +33,17 @@ PHYSICS_TESTS = (
     "tests/test_propagate_physics.py",
     "tests/test_pyins_oracle.py",
     "tests/test_strapdown.py",
+    "tests/test_propagate_api.py",
 )
-"""System-level physics checks, fastest first (unit tests of single formulas are left out)."""
-DESELECTED = ("tests/test_error_terms.py::test_the_truth_and_the_propagator_error_models_agree_everywhere",)
-"""Left out too: the direct comparison of the two error-model implementations catches every
-error-term bug at once, which would hide whether a system-level check does."""
+"""System-level physics checks, fastest first (unit tests of single formulas are left out); the
+last holds the noise checks (closed forms, Monte Carlo against the covariance) and gradients."""
+DESELECTED = (
+    "tests/test_error_terms.py::test_the_truth_and_the_propagator_error_models_agree_everywhere",
+    "tests/test_pyins_oracle.py::test_frame_mapping",
+)
+"""Left out too: direct comparisons of rotopt's error model with a second implementation of the
+formulas (the truth's, the pyins oracle's matrices) catch every error-term bug at once, which
+would hide whether a system-level check does."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -435,7 +441,8 @@ def format_table(results: list[dict]) -> str:
     lines = ["| mutation | planted bug | caught by |", "|---|---|---|"]
     for r in results:
         tests = ", ".join(t.split("::")[-1] for t in r["caught_by"]) or "**NOT CAUGHT**"
-        lines.append(f"| `{r['mutation']}` | {r['what']} | {tests} |")
+        what = r["what"].replace("|", "\\|")
+        lines.append(f"| `{r['mutation']}` | {what} | {tests} |")
     n = sum(r["caught"] for r in results)
     lines.append("")
     lines.append(f"{n} of {len(results)} planted bugs caught.")
@@ -466,11 +473,16 @@ def main(argv=None) -> int:
     tests = " ".join(PHYSICS_TESTS)
     print(f"{len(chosen)} mutations, {len(todo)} to run, {args.jobs} at a time, tests: {tests}")
 
+    record = {"mode": mode, "tests": PHYSICS_TESTS, "deselected": DESELECTED}
+
+    def save():
+        order = [x.name for x in MUTATIONS if x.name in done]
+        _write_atomic(args.out, {**record, "results": [done[k] for k in order]})
+
     def one(m):
         r = run_one(m, stop_first=not args.all)
         done[m.name] = r
-        order = [x.name for x in MUTATIONS if x.name in done]
-        _write_atomic(args.out, {"mode": mode, "tests": PHYSICS_TESTS, "results": [done[k] for k in order]})
+        save()
         caught = ", ".join(r["caught_by"]) or "NOT CAUGHT"
         print(f"{m.name:36s} {r['seconds']:7.1f} s  {caught}", flush=True)
         return r
@@ -479,6 +491,8 @@ def main(argv=None) -> int:
         baseline = pool.submit(run_one, BASELINE, PHYSICS_TESTS, not args.all)
         list(pool.map(one, todo))
         base = baseline.result()
+    record["baseline"] = base
+    save()
     results = [done[m.name] for m in chosen]
     print()
     print(format_table(results), end="")

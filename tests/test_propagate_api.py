@@ -205,6 +205,33 @@ def test_noise_terms_split_the_noise_variance_and_match_closed_forms():
     np.testing.assert_allclose(var["bias_instability"], np.asarray(det.horizontal_rms_m) ** 2, rtol=1e-5)
 
 
+def test_short_gauss_markov_bias_is_white_noise_of_density_2_sigma2_tau():
+    """A Gauss-Markov bias (sigma, tau) seen on time scales far beyond tau is white noise of
+    spectral density ``2 sigma^2 tau`` (its autocorrelation ``sigma^2 exp(-|t|/tau)`` integrates
+    to that): a random walk ``N = sigma sqrt(2 tau)``. With tau = 10 s against the Schuler period
+    the two horizontal errors agree to O(tau / t) after the first hour (measured 0.09 %); the
+    driving intensity ``2 sigma^2 / tau`` without its 2 would give 1/sqrt(2) of the error."""
+    sigma_dph, sigma_ug, tau_s = 0.02, 30.0, 10.0
+    markov = rotopt.ImuErrors.from_datasheet(
+        gyro_bias_instability_dph=sigma_dph, accel_bias_instability_ug=sigma_ug, gyro_bias_tau_s=tau_s,
+        accel_bias_tau_s=tau_s,
+    )  # fmt: skip
+    root = np.sqrt(2.0 * tau_s)  # sqrt(s): sigma * root is the random-walk coefficient
+    white = rotopt.ImuErrors(
+        gyro_arw_rad_per_sqrts=np.full(3, np.deg2rad(sigma_dph) / 3600.0 * root),
+        accel_vrw_mps_per_sqrts=np.full(3, sigma_ug * 9.80665e-6 * root),
+    )
+    kw = dict(duration_s=6 * 3600.0, dt_s=2.0, save_dt_s=600.0)
+    law = laws.get("none")  # a rotating IMU would modulate the bias at its flip rates
+    gm = rotopt.covariance(law, rotopt.ImuPrior(name="markov", std=markov), M, **kw)
+    wn = rotopt.covariance(law, rotopt.ImuPrior(name="white", std=white), M, **kw)
+    t = np.asarray(gm.t_s)
+    got = np.asarray(gm.term_horizontal_rms_m["bias_instability"])[t >= 3600.0]
+    ref = np.asarray(wn.term_horizontal_rms_m["white_noise"])[t >= 3600.0]
+    assert np.min(ref) > 10.0
+    np.testing.assert_allclose(got, ref, rtol=3e-3)
+
+
 def test_noise_sources_batched_equal_one_integration_of_all_sources():
     """The per-source covariances (one batched integration) add up to the covariance of all
     sources integrated together, which is what the single noise term was."""

@@ -145,15 +145,17 @@ def test_one_way_rotation_turns_axis_scale_factor_into_drift():
 
 
 def test_rk4_convergence_order_with_flips():
-    """Halving dt cuts the integration error of a flip law by at least 2^3."""
+    """Fourth order: once the step resolves the 2 s flip ramps, halving dt cuts the integration
+    error by at least 2^4 (errors against dt = 0.125 s; measured 43x from 1 s to 0.5 s and 27x
+    from 0.5 s to 0.25 s; a third-order method would give 8x)."""
     errors = rotopt.ImuErrors.from_datasheet(gyro_bias_dph=0.01, gyro_scale_ppm=10.0, accel_bias_ug=20.0)
     law = laws.get("2axis-16pos", dwell_s=40.0)
     runs = {dt: np.asarray(_run(law, errors, hours=1.0, dt_s=dt, save_dt_s=60.0).state)
-            for dt in (2.0, 1.0, 0.25)}  # fmt: skip
-    e2 = np.max(np.abs(runs[2.0] - runs[0.25]))
-    e1 = np.max(np.abs(runs[1.0] - runs[0.25]))
-    assert e1 > 0.0
-    assert e2 / e1 > 8.0
+            for dt in (1.0, 0.5, 0.25, 0.125)}  # fmt: skip
+    err = {dt: np.max(np.abs(runs[dt] - runs[0.125])) for dt in (1.0, 0.5, 0.25)}
+    assert err[0.25] > 0.0
+    assert err[1.0] / err[0.5] > 16.0
+    assert err[0.5] / err[0.25] > 16.0
 
 
 def test_covariance_terms_add_up_and_rotation_reduces_bias_term():

@@ -35,13 +35,17 @@ Frame mapping (derived here, checked by ``test_frame_mapping``):
   the DCMs, ``I - [phi x] = C_b^n'(computed) C_b^n(true)^T`` in ENU/RFU. Height is held in
   both (pyins ``with_altitude=False``, rotopt ``vertical="held"``).
 
-Tolerance: the horizontal position and velocity error histories (every 10 s over 3-4 h) must
-agree within ``TOL = 1 %`` of their peak, the attitude within 2 %. The residual is the
-second-order (nonlinear) part of pyins' errors, which grows with the error size (measured
-0.02 % of the peak for a 0.9 km error and 0.17 % for 9 km, quadratic in the sensor errors), and
-the integration floor of pyins on clean data (stationary 0.1 mm, 1e-7 m/s, below 1e-9 rad;
-turntable 2 mm; moving 0.28 m, removed in (c)). The sensor errors are sized to give peaks of
-0.5-2.3 km, where the measured residual is 0.02-0.06 % (position) and below 0.05 % (velocity).
+Tolerance: a few times the measured residual. The horizontal position and velocity error
+histories (every 10 s over 3-4 h) must agree within ``TOL = 0.2 %`` of their peak, the attitude
+within ``TOL_ATT = 0.15 %``. The residual is the second-order (nonlinear) part of pyins' errors,
+which grows with the error size (measured 0.02 % of the peak for a 0.9 km error and 0.17 % for
+9 km, quadratic in the sensor errors), and the integration floor of pyins on clean data
+(stationary 0.1 mm, 1e-7 m/s, below 1e-9 rad; turntable 2 mm; moving 0.28 m, removed in (c)).
+The sensor errors are sized to give peaks of 0.5-2.3 km. Measured residuals, as a percentage of
+the peak (position, velocity, tilt, azimuth): (a) 0.015, 0.028, 0.034, 0.004; (b) 0.033, 0.043,
+0.036, 0.017; (c) 0.015, 0.026, 0.022, 0.010; (d) 0.058, 0.052, 0.037, 0.023; (e) 0.029, 0.037,
+0.019, 0.013. The motion-dependent part of (c), 2 % of its errors, is asserted on its own:
+measured 0.066, 0.24, 0.22, 0.074, tolerance ``TOL_MOTION = 0.75 %``.
 Each case has a negative control (a sign flip, a transposed matrix, the wrong motion or
 rotation direction) that must miss the tolerance by a wide margin, so the tests can fail.
 """
@@ -64,25 +68,50 @@ from rotopt.laws.base import AbstractRotationLaw
 LAT_DEG = 58.0
 DT_S = 0.1  # pyins IMU rate 10 Hz
 SAVE_S = 10.0  # compared every 10 s
-TOL = 0.01  # position and velocity, fraction of the peak
-TOL_ATT = 0.02  # attitude, fraction of the peak
+TOL = 0.002  # position and velocity, fraction of the peak (worst measured: 0.058 %)
+TOL_ATT = 0.0015  # attitude, fraction of the peak (worst measured: 0.037 %)
+TOL_MOTION = 0.0075  # the motion-dependent part of case (c) (worst measured: 0.24 %)
 P = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # RFU <-> FRD, ENU <-> NED
 SENSOR = "increment"
 
 
 # --- pyins side ---------------------------------------------------------------------------------
+def _spec_matrices(errors: rotopt.ImuErrors):
+    """The gyro and accelerometer error matrices of SPEC section 4, eqs (6)-(7), in RFU sensor
+    axes, read here from the coefficients' documented meaning (not from rotopt's helpers)::
+
+        gyro:  [[dMx, Gxz, -Gxy], [-Gyz, dMy, Gyx], [Gzy, -Gzx, dMz]]
+        accel: [[dMx, 0, 0], [-Ayz, dMy, 0], [Azy, -Azx, dMz]]
+
+    with the six gyro angles stored as (Gxz, Gxy, Gyz, Gyx, Gzy, Gzx) and the accelerometer
+    non-orthogonalities as (Ayz, Azy, Azx) (``rotopt.ImuErrors``' attribute docs).
+    """
+    g = dict(zip(("xz", "xy", "yz", "yx", "zy", "zx"), np.asarray(errors.gyro_axis_rad)))
+    a = dict(zip(("yz", "zy", "zx"), np.asarray(errors.accel_axis_rad)))
+    gyro = np.diag(np.asarray(errors.gyro_scale))
+    gyro[0, 1], gyro[0, 2] = g["xz"], -g["xy"]
+    gyro[1, 0], gyro[1, 2] = -g["yz"], g["yx"]
+    gyro[2, 0], gyro[2, 1] = g["zy"], -g["zx"]
+    accel = np.diag(np.asarray(errors.accel_scale))
+    accel[1, 0] = -a["yz"]
+    accel[2, 0], accel[2, 1] = a["zy"], -a["zx"]
+    return gyro, accel
+
+
 def _pyins_parameters(errors: rotopt.ImuErrors, s=P):
     """pyins gyro and accelerometer Parameters equivalent to rotopt's errors.
 
-    ``s`` maps rotopt's sensor axes (RFU) to the pyins IMU axes (FRD by default: ``P``).
+    pyins' documented sensor model is ``x_out = transform @ x + bias`` in its IMU axes (biases
+    in rad/s and m/s^2). rotopt's ``x_out = (I + M) x + b`` in RFU sensor axes reads, in the
+    pyins axes ``s v_RFU``: ``transform = I + s M s^T``, ``bias = s b``. ``s`` is FRD (``P``) by
+    default.
     """
+    m_gyro, m_accel = _spec_matrices(errors)
     gyro = inertial_sensor.Parameters(
-        transform=np.eye(3) + s @ np.asarray(errors.gyro_matrix()) @ s.T,
-        bias=s @ np.asarray(errors.gyro_bias_rps),
+        transform=np.eye(3) + s @ m_gyro @ s.T, bias=s @ np.asarray(errors.gyro_bias_rps)
     )
     accel = inertial_sensor.Parameters(
-        transform=np.eye(3) + s @ np.asarray(errors.accel_matrix()) @ s.T,
-        bias=s @ np.asarray(errors.accel_bias_mps2),
+        transform=np.eye(3) + s @ m_accel @ s.T, bias=s @ np.asarray(errors.accel_bias_mps2)
     )
     return gyro, accel
 
@@ -188,10 +217,19 @@ def test_frame_mapping():
         gyro_axis_rad=np.array([1e-3, 2e-3, -3e-3, 4e-3, 5e-3, -6e-3]),
         gyro_bias_rps=np.array([1e-5, -2e-5, 3e-5]),
     )
-    gyro, _ = _pyins_parameters(errors)
-    w_rfu = np.array([0.3, -0.2, 0.5])
-    w_out_rfu = w_rfu + np.asarray(errors.gyro_error_s(jnp.asarray(w_rfu), jnp.zeros(3), jnp.zeros(3)))
+    errors = eqx.tree_at(
+        lambda e: (e.accel_scale, e.accel_axis_rad, e.accel_bias_mps2), errors,
+        (jnp.array([2e-3, -1e-3, 4e-3]), jnp.array([3e-3, -2e-3, 5e-3]), jnp.array([1e-3, 2e-3, -3e-3])),
+    )  # fmt: skip
+    gyro, accel = _pyins_parameters(errors)
+    w_rfu, f_rfu = np.array([0.3, -0.2, 0.5]), np.array([1.5, -2.0, 9.8])
+    zero = jnp.zeros(3)
+    # The oracle's matrices (written from the SPEC in this file) and rotopt's own error model
+    # corrupt the same physical vector in the same way.
+    w_out_rfu = w_rfu + np.asarray(errors.gyro_error_s(jnp.asarray(w_rfu), zero, zero))
+    f_out_rfu = f_rfu + np.asarray(errors.accel_error_s(jnp.asarray(f_rfu), zero, zero, zero))
     np.testing.assert_allclose(gyro.transform @ (P @ w_rfu) + gyro.bias, P @ w_out_rfu, atol=1e-15)
+    np.testing.assert_allclose(accel.transform @ (P @ f_rfu) + accel.bias, P @ f_out_rfu, atol=1e-14)
 
 
 # --- (a) stationary, biases ---------------------------------------------------------------------
@@ -309,21 +347,21 @@ def test_moving_biases_match_pyins(moving_biases):
 def test_motion_dependent_errors_match_pyins(moving_biases):
     """Moving minus at rest isolates the motion terms (transport rate, v x (2 dw_ie + dw_en), ...).
 
-    That part is small (14 m of 730 m) so it is compared on its own, within 2 % of its peak
-    (measured 0.07 % in position, 0.24 % in velocity).
+    That part is small (14 m of 730 m) so it is compared on its own, within ``TOL_MOTION`` of
+    its peak in every quantity (measured 0.066 % position, 0.24 % velocity, 0.22 % tilt, 0.074 %
+    azimuth). Dropping the moving-vehicle term ``v x (2 d omega_ie + d omega_en)`` misses it by 3x.
     """
     _, _, ref, got, ref_rest, got_rest = moving_biases
     ref_motion, got_motion = _minus(ref, ref_rest), _minus(got, got_rest)
     assert np.max(np.abs(ref_motion["pos"])) > 10.0
     m = _mismatch(ref_motion, got_motion)
-    assert m["pos"] < 2.0 * TOL, m
-    assert m["vel"] < 2.0 * TOL, m
+    assert max(m.values()) < TOL_MOTION, m
     # Negative control: the vehicle going the other way (south-west) in rotopt.
     back = _minus(_rotopt_errors(laws.get("none"), BIASES, _ship(COURSE_DEG + 180.0), HOURS_C),
                   _rotopt_errors(laws.get("none"), BIASES, motion.Stationary(
                       lat_deg=LAT_DEG, heading_deg=COURSE_DEG + 180.0), HOURS_C))  # fmt: skip
     m = _mismatch(ref_motion, back)
-    assert m["pos"] > 5.0 * 2.0 * TOL, m  # measured 33 %
+    assert m["pos"] > 10.0 * TOL_MOTION, m  # measured 33 %
 
 
 # --- (d), (e) flips on pyins' turntable ----------------------------------------------------------
