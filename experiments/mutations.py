@@ -16,15 +16,17 @@ mutation, and a rerun with the same settings skips what is already there.
 
 import argparse
 import dataclasses
-import json
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+
+from rotopt import report
 
 ROOT = Path(__file__).resolve().parents[1]
 PHYSICS_TESTS = (
@@ -427,16 +429,6 @@ def run_one(m: Mutation, tests=PHYSICS_TESTS, stop_first=True, timeout_s=3600.0)
     }
 
 
-def _write_atomic(path: Path, data) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=1)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def format_table(results: list[dict]) -> str:
     lines = ["| mutation | planted bug | caught by |", "|---|---|---|"]
     for r in results:
@@ -464,24 +456,27 @@ def main(argv=None) -> int:
         parser.error(f"--jobs: must be at least 1, got {args.jobs}")
     chosen = [m for m in MUTATIONS if not args.only or m.name in args.only]
     mode = "all" if args.all else "first"
+    # Results of a run with the same mode and tests are reused; anything else is recomputed.
+    record = {"mode": mode, "tests": list(PHYSICS_TESTS), "deselected": list(DESELECTED)}
+    saved = report.read_json(args.out) if args.out.exists() else None
     done = {}
-    if args.out.exists():
-        saved = json.loads(args.out.read_text())
-        if saved.get("mode") == mode:
-            done = {r["mutation"]: r for r in saved["results"]}
+    if isinstance(saved, dict) and all(saved.get(k) == v for k, v in record.items()):
+        done = {r["mutation"]: r for r in saved["results"]}
     todo = [m for m in chosen if m.name not in done]
     tests = " ".join(PHYSICS_TESTS)
     print(f"{len(chosen)} mutations, {len(todo)} to run, {args.jobs} at a time, tests: {tests}")
 
-    record = {"mode": mode, "tests": PHYSICS_TESTS, "deselected": DESELECTED}
+    lock = threading.Lock()  # the pool's threads add results and save them one at a time
 
     def save():
-        order = [x.name for x in MUTATIONS if x.name in done]
-        _write_atomic(args.out, {**record, "results": [done[k] for k in order]})
+        with lock:
+            order = [x.name for x in MUTATIONS if x.name in done]
+            report.write_json(args.out, {**record, "results": [done[k] for k in order]})
 
     def one(m):
         r = run_one(m, stop_first=not args.all)
-        done[m.name] = r
+        with lock:
+            done[m.name] = r
         save()
         caught = ", ".join(r["caught_by"]) or "NOT CAUGHT"
         print(f"{m.name:36s} {r['seconds']:7.1f} s  {caught}", flush=True)
