@@ -44,8 +44,11 @@ from rotopt.motion import AbstractMotion
 from rotopt.observability import GRADES, time_to_good
 from rotopt.states import Vertical, vertical_mask
 
-STATISTICS = ("rms", "final")
-"""What :class:`Navigation` measures: the RMS over the horizon's saved times, or the final value."""
+STATISTICS = ("rms", "final", "both")
+"""What :class:`Navigation` measures: the RMS over the horizon's saved times, the final value, or
+``"both"``: ``sqrt((rms^2 + final^2) / 2)``, which keeps a law from trading a large error over
+the horizon for a small one at its end (the 24 h oscillation of the Earth-rate terms passes
+near zero there)."""
 
 
 def _check_law(law):
@@ -63,8 +66,13 @@ def _check_common(prior, motion):
 
 
 def _statistic(series, statistic):
-    """RMS over the saved times (the initial zero included) or the last value of ``(N,)``."""
-    return jnp.sqrt(jnp.mean(series**2)) if statistic == "rms" else series[-1]
+    """RMS over the saved times (the initial zero included), the last value of ``(N,)``, or
+    ``sqrt((rms^2 + last^2) / 2)``."""
+    if statistic == "rms":
+        return jnp.sqrt(jnp.mean(series**2))
+    if statistic == "final":
+        return series[-1]
+    return jnp.sqrt(0.5 * (jnp.mean(series**2) + series[-1] ** 2))
 
 
 class Navigation(eqx.Module):
@@ -148,16 +156,46 @@ def _system_at_start(motion, mask):
 
 
 @eqx.filter_jit
-def _weights_sqrt(f, h, save_dt_s, n_saves):
-    """``(9, 9)`` ``L`` with ``L^T L = W = mean_t Psi(t)^T H^T H Psi(t)`` over the saved times
-    (``t = 0`` counted, where ``Psi = 0``); ``Psi(t) = int_0^t exp(F s) ds``."""
+def _weights_sqrt(f, h, save_dt_s, n_saves, statistic):
+    """``L`` with ``L^T L = W``: ``W = mean_t Psi(t)^T H^T H Psi(t)`` over the saved times
+    (``t = 0`` counted, where ``Psi = 0``; ``statistic="rms"``), ``Psi(T)^T H^T H Psi(T)`` at the
+    last one (``"final"``) or their mean (``"both"``); ``Psi(t) = int_0^t exp(F s) ds``."""
     n = states.N_NAV
     aug = jnp.zeros((2 * n, 2 * n)).at[:n, :n].set(f).at[:n, n:].set(jnp.eye(n))
     # expm of the whole horizon overflows its scaling; powers of one save step do not.
     step = jsl.expm(aug * save_dt_s)
     _, powers = jax.lax.scan(lambda e, _: (e @ step, e @ step), jnp.eye(2 * n), None, length=n_saves)
+    last = h @ powers[-1, :n, n:]
+    if statistic == "final":
+        return last
     a = jnp.einsum("ij,tjk->tik", h, powers[:, :n, n:]).reshape(-1, n) / math.sqrt(n_saves + 1)
-    return jnp.linalg.qr(a, mode="r")
+    mean = jnp.linalg.qr(a, mode="r")
+    return mean if statistic == "rms" else jnp.concatenate([mean, last]) / math.sqrt(2.0)
+
+
+def _cycle_forcing(prior, motion, law, vertical, n_samples, duration_s):
+    """``(ts (n,), gs (n, 9, p))``: the forcing per unit coefficient times its sigma (flat
+    deterministic coefficients, :data:`rotopt.coefficients.DETERMINISTIC` order) at the
+    ``n_samples`` midpoints of one cycle of ``law`` (of ``duration_s`` for a law without a
+    finite cycle), vertical rows masked."""
+    mask = vertical_mask(vertical)
+    std = prior.std
+    flat_sigma = to_vector(std, DETERMINISTIC)
+    clean = std.without_noise()
+    pos = motion.initial_position
+    period = law.period_s
+    span = jnp.where(jnp.isfinite(period), period, duration_s)
+    ts = (jnp.arange(n_samples, dtype=float) + 0.5) / n_samples * span
+
+    def g(t):
+        kin = kinematics(motion, law, t, pos[0], pos[2])
+
+        def forcing(c):
+            return sensor_forcing(from_vector(clean, DETERMINISTIC, c), kin)
+
+        return jax.jacfwd(forcing)(jnp.zeros_like(flat_sigma)) * mask[:, None] * flat_sigma[None, :]
+
+    return ts, jax.vmap(g)(ts)
 
 
 class CycleCriterion(eqx.Module):
@@ -186,8 +224,10 @@ class CycleCriterion(eqx.Module):
 
         J = sum_k sigma_k^2 g_eff,k^T W g_eff,k,   W = mean_t Psi(t)^T H^T H Psi(t),
 
-    ``H`` the East/North metres of the position rows. ``__call__`` is ``sqrt(J)``: an estimate
-    of :class:`Navigation`'s RMS for the deterministic coefficients alone (the noise and the
+    ``H`` the East/North metres of the position rows (``statistic="final"``: ``W = Psi(T)^T H^T
+    H Psi(T)`` at the horizon's end instead; ``"both"``: the mean of the two). ``__call__`` is
+    ``sqrt(J)``: an estimate of :class:`Navigation`'s RMS (or final value) for the
+    deterministic coefficients alone (the noise and the
     invariant parts of the floor are the same for every law; housing and rhumb drift are kept,
     as constants). ``F`` is taken at the start of the motion: exact on a fixed base, an
     approximation on a moving vehicle. The cycle is sampled at ``n_samples`` midpoints (the
@@ -205,10 +245,11 @@ class CycleCriterion(eqx.Module):
 
     Attributes:
         prior, motion: sensor grade and vehicle motion.
-        weights_sqrt: ``(9, 9)`` a square root of ``W`` (``W = L^T L``), m per unit forcing.
+        weights_sqrt: ``(m, 9)`` a square root of ``W`` (``W = L^T L``), m per unit forcing.
         duration_s: the horizon ``W`` averages over, s; static.
         n_samples: points per cycle; static.
         vertical: as in :func:`rotopt.covariance`; static.
+        statistic: one of :data:`STATISTICS`; static.
     """
 
     prior: ImuPrior
@@ -217,19 +258,22 @@ class CycleCriterion(eqx.Module):
     duration_s: float = eqx.field(static=True)
     n_samples: int = eqx.field(static=True)
     vertical: Vertical = eqx.field(static=True)
+    statistic: str = eqx.field(static=True)
 
     def __init__(self, prior, motion, *, duration_s: float, save_dt_s: float = 600.0, n_samples: int = 4096,
-                 vertical: Vertical = "held"):  # fmt: skip
+                 vertical: Vertical = "held", statistic: str = "rms"):  # fmt: skip
         _check_common(prior, motion)
         n_saves, _ = time_grid(duration_s, save_dt_s, save_dt_s)
         mask = vertical_mask(vertical)
         if not (isinstance(n_samples, int) and n_samples >= 16):
             raise ValueError(f"n_samples: expected a whole number >= 16, got {n_samples!r}")
-        self.prior, self.motion = prior, motion
+        if statistic not in STATISTICS:
+            raise ValueError(f"statistic: expected one of {', '.join(STATISTICS)}, got {statistic!r}")
+        self.prior, self.motion, self.statistic = prior, motion, statistic
         self.duration_s, self.n_samples, self.vertical = float(duration_s), n_samples, vertical
         pos = motion.initial_position
         self.weights_sqrt = _weights_sqrt(self._system(mask), _position_rows_m(pos[0], pos[2]),
-                                          float(save_dt_s), n_saves)  # fmt: skip
+                                          float(save_dt_s), n_saves, statistic)  # fmt: skip
 
     def _system(self, mask):
         return _system_at_start(self.motion, mask)
@@ -237,28 +281,11 @@ class CycleCriterion(eqx.Module):
     def effective_forcing(self, law):
         """``(9, p)``: ``g_eff`` per unit coefficient times its sigma (the flat deterministic
         coefficients of the prior, in :data:`rotopt.coefficients.DETERMINISTIC` order)."""
-        mask = vertical_mask(self.vertical)
-        std = self.prior.std
-        flat_sigma = to_vector(std, DETERMINISTIC)
-        clean = std.without_noise()
-        pos = self.motion.initial_position
-        period = law.period_s
-        span = jnp.where(jnp.isfinite(period), period, self.duration_s)
-        ts = (jnp.arange(self.n_samples, dtype=float) + 0.5) / self.n_samples * span
-
-        def g(t):
-            kin = kinematics(self.motion, law, t, pos[0], pos[2])
-
-            def forcing(c):
-                return sensor_forcing(from_vector(clean, DETERMINISTIC, c), kin)
-
-            return jax.jacfwd(forcing)(jnp.zeros_like(flat_sigma)) * mask[:, None]
-
-        gs = jax.vmap(g)(ts)  # (n, 9, p)
+        ts, gs = _cycle_forcing(self.prior, self.motion, law, self.vertical, self.n_samples, self.duration_s)
         g_bar = jnp.mean(gs, axis=0)
         z_mean = -jnp.mean(ts[:, None, None] * (gs - g_bar[None]), axis=0)
-        f = self._system(mask)
-        return (g_bar + f @ z_mean) * flat_sigma[None, :]
+        f = self._system(vertical_mask(self.vertical))
+        return g_bar + f @ z_mean
 
     def __call__(self, law):
         y = self.weights_sqrt @ self.effective_forcing(law)
@@ -266,7 +293,120 @@ class CycleCriterion(eqx.Module):
 
     def values(self, law) -> dict:
         _check_law(law)
-        return {"cycle_rms_m": float(eqx.filter_jit(type(self).__call__)(self, law))}
+        return {f"cycle_{self.statistic}_m": float(eqx.filter_jit(type(self).__call__)(self, law))}
+
+
+def _power_sum(phi, k, bits):
+    """``sum_{j<k} phi^j`` for a traced whole number ``0 <= k < 2**bits``, by binary powers of
+    ``[[phi, I], [0, I]]`` (whose ``k``-th power holds the sum top right)."""
+    n = phi.shape[0]
+    eye = jnp.eye(n)
+    aug = jnp.block([[phi, eye], [jnp.zeros((n, n)), eye]])
+
+    def body(i, carry):
+        acc, sq = carry
+        acc = jnp.where((k >> i) & 1, acc @ sq, acc)
+        return acc, sq @ sq
+
+    acc, _ = jax.lax.fori_loop(0, bits, body, (jnp.eye(2 * n), aug))
+    return acc[:n, n:]
+
+
+class CycleResponse(eqx.Module):
+    """Deterministic expected horizontal error, m, from one cycle's forcing propagated exactly.
+
+    The cycle-integral view without its first-order truncation. On a fixed base the error model
+    is linear with a constant system matrix, ``x' = F x + G(t) c``, and the forcing is periodic
+    with the law's cycle ``T``, so one cycle holds everything. With ``n_samples`` midpoints of
+    the forcing over a cycle (as in :class:`CycleCriterion`, spacing ``d = T / n``), the
+    response from rest within a cycle is the recursion ``y_{i+1} = exp(F d) y_i +
+    exp(F d / 2) g_i d`` (the midpoint rule of the variation-of-constants integral), ``y_n`` the
+    response to one whole cycle; at the start of cycle ``k`` the error is ``x_k = sum_{j<k}
+    Phi^j y_n`` with ``Phi = exp(F T)`` (a geometric sum, taken by binary powers, exact also on
+    a resonance where ``I - Phi`` is singular), and at a time ``t = k T + j d`` it is
+    ``exp(F j d) x_k + y_j`` (linear in time between samples, so the value is continuous in the
+    law's parameters). ``__call__`` is the RMS over the saved times (``statistic="rms"``),
+    the final value or both (:data:`STATISTICS`) of ``sqrt(sum_k |H x_k(t)|^2)``, ``x_k`` the
+    response to coefficient ``k`` at its sigma: the deterministic part of :class:`Navigation`'s
+    value (``2axis-16pos``, 24 h, navigation grade: agrees with :func:`rotopt.covariance` at
+    1 s to the midpoint rule's error), for the kinematics at ``n_samples`` points and ``n``
+    small matrix steps. ``F`` is taken at the start of the motion: exact on a fixed base, an
+    approximation on a moving vehicle. The noise terms (white noise, bias instability) are not
+    in it. A law without a finite cycle is sampled over ``duration_s``.
+
+    Attributes:
+        prior, motion: sensor grade and vehicle motion.
+        system: ``(9, 9)`` ``F`` at the start of the motion, vertical rows masked.
+        rows: ``(2, 9)`` East/North metres of the position rows.
+        duration_s, save_dt_s, n_samples, vertical, statistic: static.
+    """
+
+    prior: ImuPrior
+    motion: AbstractMotion
+    system: jax.Array
+    rows: jax.Array
+    duration_s: float = eqx.field(static=True)
+    save_dt_s: float = eqx.field(static=True)
+    n_samples: int = eqx.field(static=True)
+    vertical: Vertical = eqx.field(static=True)
+    statistic: str = eqx.field(static=True)
+
+    def __init__(self, prior, motion, *, duration_s: float, save_dt_s: float = 600.0, n_samples: int = 4096,
+                 vertical: Vertical = "held", statistic: str = "rms"):  # fmt: skip
+        _check_common(prior, motion)
+        time_grid(duration_s, save_dt_s, save_dt_s)
+        mask = vertical_mask(vertical)
+        if not (isinstance(n_samples, int) and n_samples >= 16):
+            raise ValueError(f"n_samples: expected a whole number >= 16, got {n_samples!r}")
+        if statistic not in STATISTICS:
+            raise ValueError(f"statistic: expected one of {', '.join(STATISTICS)}, got {statistic!r}")
+        self.prior, self.motion, self.statistic = prior, motion, statistic
+        self.duration_s, self.save_dt_s = float(duration_s), float(save_dt_s)
+        self.n_samples, self.vertical = n_samples, vertical
+        pos = motion.initial_position
+        self.system = _system_at_start(motion, mask)
+        self.rows = _position_rows_m(pos[0], pos[2])
+
+    def series_m(self, law):
+        """``(t_s, horizontal_rms_m)`` at the saved times (from 0), deterministic part, m."""
+        ts, gs = _cycle_forcing(self.prior, self.motion, law, self.vertical, self.n_samples, self.duration_s)
+        n, f = self.n_samples, self.system
+        span = 2.0 * n * ts[0]  # the cycle: ts are its midpoints
+        d = span / n
+        step, half = jsl.expm(f * d), jsl.expm(f * (0.5 * d))
+
+        def horner(carry, g):
+            y, e = carry
+            y = step @ y + half @ g * d
+            return (y, step @ e), (y, step @ e)
+
+        zero = jnp.zeros(gs.shape[1:])
+        _, (ys, es) = jax.lax.scan(horner, (zero, jnp.eye(f.shape[0])), gs)
+        ys = jnp.concatenate([zero[None], ys])  # response from rest at j d, j = 0..n
+        es = jnp.concatenate([jnp.eye(f.shape[0])[None], es])  # exp(F j d)
+        phi = es[n]
+        saves = jnp.arange(round(self.duration_s / self.save_dt_s) + 1, dtype=float) * self.save_dt_s
+        bits = max(1, math.ceil(math.log2(self.duration_s / self.save_dt_s + 2.0)) + 12)
+
+        def at(t):
+            k = jnp.floor(t / span)
+            r = (t - k * span) / d
+            jf = jnp.clip(jnp.floor(r), 0.0, n - 1.0)
+            j = jf.astype(int)
+            w = r - jf  # linear in time between the states at j d and (j + 1) d: continuous in the law
+            x_k = _power_sum(phi, k.astype(int), bits) @ ys[n]
+            x = (1.0 - w) * (es[j] @ x_k + ys[j]) + w * (es[j + 1] @ x_k + ys[j + 1])
+            return jnp.sum((self.rows @ x) ** 2)
+
+        # at t = 0 the error is zero; sqrt(0) would give a NaN gradient
+        return saves, jnp.concatenate([jnp.zeros(1), jnp.sqrt(jax.vmap(at)(saves[1:]))])
+
+    def __call__(self, law):
+        return _statistic(self.series_m(law)[1], self.statistic)
+
+    def values(self, law) -> dict:
+        _check_law(law)
+        return {f"response_{self.statistic}_m": float(eqx.filter_jit(type(self).__call__)(self, law))}
 
 
 class Calibration(eqx.Module):

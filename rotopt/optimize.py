@@ -240,3 +240,130 @@ def pareto_sweep(nav, calib, law, weights, *, nav_scale: float, calib_scale: flo
         r = optimize(obj, law, **kwargs)
         out.append({"weight": float(w), "law": r.law, "nav": nav.values(r.law), "calib": calib.values(r.law)})
     return out
+
+
+class AnnealResult(eqx.Module):
+    """Outcome of :func:`anneal`.
+
+    Attributes:
+        law: the best flip law found (the template law with the best angles and dwells).
+        loss: its objective value.
+        history: ``(iterations,)`` the best loss after every iteration.
+        population_losses: ``(population,)`` the final population's losses.
+    """
+
+    law: object
+    loss: float
+    history: np.ndarray
+    population_losses: np.ndarray
+
+
+def anneal(objective, law, *, iterations: int, population: int = 64, seed: int = 0,
+           angle_step_deg: float = 90.0, dwell_choices_s=None, keep_turns: bool = True,
+           temperature: float = 0.05, cooling: float = 0.99, callback=None) -> AnnealResult:  # fmt: skip
+    """Search the flip angles (and dwells) of a step template by simulated annealing.
+
+    The discrete companion of :func:`optimize`: gradient descent cannot move a flip from 90 to
+    180 deg through the stiff angles in between, so this searches the template's angles on a
+    lattice of ``angle_step_deg`` (each in ``[-180, 180]`` deg, 0 meaning no flip: only its
+    ramp time passes) and, with ``dwell_choices_s``, each step's dwell among those values.
+    ``law`` is a :class:`rotopt.laws.FlipSequence`: its gimbal chain and step template
+    (``step_axes``) are kept, its angles are the start. With ``keep_turns`` mutations keep each
+    gimbal's net turn exactly (a move adds ``d`` to one step of a gimbal and takes it from
+    another; a swap exchanges two steps of one gimbal), so the cycle closes and no gimbal winds
+    up; without it a move changes one step's angle (for an objective that closes the law itself,
+    e.g. through :func:`rotopt.laws.retrace`).
+
+    Every iteration mutates each of ``population`` chains once and evaluates all of them in one
+    batched call (``jax.vmap`` of ``objective``, compiled once); a mutation is kept with the
+    Metropolis rule on ``log(loss)`` at a temperature that starts at ``temperature`` and is
+    multiplied by ``cooling`` every iteration. The chains start from ``law`` itself.
+    Deterministic for a seed. ``callback(iteration, best_loss, best_law)`` is called after every
+    iteration. Returns :class:`AnnealResult`.
+    """
+    from rotopt.laws.flips import FlipSequence
+    from rotopt.units import DEG
+
+    if not isinstance(law, FlipSequence):
+        raise ValueError(f"law: expected a FlipSequence (the step template), got {type(law).__name__}")
+    for name, v in (("iterations", iterations), ("population", population)):
+        if not (isinstance(v, int) and v >= 1):
+            raise ValueError(f"{name}: expected a whole number >= 1, got {v!r}")
+    if not (
+        math.isfinite(angle_step_deg) and 0.0 < angle_step_deg <= 180.0 and 180.0 % angle_step_deg == 0.0
+    ):
+        raise ValueError(f"angle_step_deg: expected a divisor of 180 deg, got {angle_step_deg!r}")
+    n = len(law.step_axes)
+    units = np.asarray(law.step_angles_rad) / DEG / angle_step_deg
+    if not np.allclose(units, np.round(units), atol=1e-9):
+        raise ValueError(f"law: its step angles are not multiples of angle_step_deg={angle_step_deg}")
+    top = round(180.0 / angle_step_deg)
+    units = np.round(units).astype(int)
+    if np.any(np.abs(units) > top):
+        raise ValueError("law: its step angles must lie within [-180, 180] deg")
+    dwell0 = np.broadcast_to(np.asarray(law.dwell_s, dtype=float), (n,)).copy()
+    choices = None if dwell_choices_s is None else np.asarray(dwell_choices_s, dtype=float)
+    if choices is not None and not (choices.ndim == 1 and choices.size >= 1 and np.all(choices > 0.0)):
+        raise ValueError(f"dwell_choices_s: expected positive dwells, s, got {dwell_choices_s!r}")
+    groups = [np.flatnonzero(np.asarray(law.step_axes) == g) for g in range(len(law.axes))]
+    movable = [g for g in groups if g.size >= (2 if keep_turns else 1)]
+    if not movable and choices is None:
+        raise ValueError("law: no gimbal has two steps to trade angle between, and no dwell_choices_s")
+    rng = np.random.default_rng(seed)
+    template = eqx.tree_at(lambda m: (m.step_angles_rad, m.dwell_s), law,
+                           (jnp.zeros(n), jnp.zeros(n)))  # fmt: skip
+
+    def build(u, d):
+        return eqx.tree_at(lambda m: (m.step_angles_rad, m.dwell_s), template, (u * angle_step_deg * DEG, d))
+
+    score = jax.jit(jax.vmap(lambda u, d: objective(build(u, d))))
+
+    def evaluate(u, d):
+        s = np.array(score(jnp.asarray(u, dtype=float), jnp.asarray(d)))
+        return np.where(np.isfinite(s), s, np.inf)
+
+    def mutate(u, d):
+        u, d = u.copy(), d.copy()
+        r = rng.random()
+        if choices is not None and (r < 0.2 or not movable):
+            d[rng.integers(n)] = choices[rng.integers(choices.size)]
+            return u, d
+        idx = movable[rng.integers(len(movable))]
+        step = int(rng.choice([-2, -1, 1, 2]))
+        if not keep_turns and (r < 0.6 or idx.size < 2):
+            i = rng.choice(idx)
+            if abs(u[i] + step) <= top:
+                u[i] += step
+            return u, d
+        i, j = rng.choice(idx, 2, replace=False)
+        if r < (0.4 if keep_turns else 0.75):
+            u[i], u[j] = u[j], u[i]
+            return u, d
+        if abs(u[i] + step) <= top and abs(u[j] - step) <= top:
+            u[i] += step
+            u[j] -= step
+        return u, d
+
+    us = np.repeat(units[None], population, axis=0)
+    ds = np.repeat(dwell0[None], population, axis=0)
+    losses = evaluate(us, ds)
+    best_i = int(np.argmin(losses))
+    best = (float(losses[best_i]), us[best_i].copy(), ds[best_i].copy())
+    history = np.empty(iterations)
+    temp = float(temperature)
+    for it in range(iterations):
+        cand = [mutate(u, d) for u, d in zip(us, ds)]
+        cu, cd = np.array([c[0] for c in cand]), np.array([c[1] for c in cand])
+        cl = evaluate(cu, cd)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            accept = np.log(cl) - np.log(losses) < -temp * np.log(rng.random(population))
+        us[accept], ds[accept], losses[accept] = cu[accept], cd[accept], cl[accept]
+        temp *= cooling
+        i = int(np.argmin(losses))
+        if losses[i] < best[0]:
+            best = (float(losses[i]), us[i].copy(), ds[i].copy())
+        history[it] = best[0]
+        if callback is not None:
+            callback(it, best[0], build(jnp.asarray(best[1], dtype=float), jnp.asarray(best[2])))
+    law_best = build(jnp.asarray(best[1], dtype=float), jnp.asarray(best[2]))
+    return AnnealResult(law=law_best, loss=best[0], history=history, population_losses=losses)

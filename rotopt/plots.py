@@ -28,8 +28,12 @@ def _save(fig: Figure, path) -> None:
 
 
 def _colors(n: int):
-    cmap = colormaps["tab10"]
-    return [cmap(i % 10) for i in range(n)]
+    """``n`` distinct colors: tab10, and past ten the light shades of tab20 after its dark ones."""
+    if n <= 10:
+        return [colormaps["tab10"](i) for i in range(n)]
+    cmap = colormaps["tab20"]
+    order = (*range(0, 20, 2), *range(1, 20, 2))
+    return [cmap(order[i % 20]) for i in range(n)]
 
 
 def position_error(records: Sequence[Mapping], path, title: str, floors: Mapping | None = None) -> None:

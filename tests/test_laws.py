@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rotopt import laws
-from rotopt.laws import ContinuousRotation, FlipSequence, NoRotation
+from rotopt.laws import ContinuousRotation, FlipSequence, NoRotation, library
 
 DEG = math.pi / 180.0
 FLIP_LAWS = ("1axis-4pos", "2axis-8pos", "2axis-16pos", "2axis-16pos-improved", "2axis-5min")
@@ -82,7 +82,9 @@ def _rot_np(axis, a):
 def test_library_names():
     expected = {"none", "1axis-continuous", "1axis-reversal", "1axis-4pos", "2axis-8pos", "2axis-16pos",
                 "2axis-16pos-improved", "2axis-5min", "2axis-calib", "2axis-continuous"}  # fmt: skip
-    assert set(laws.names()) == expected
+    designed = {p.stem for p in library.DESIGNED_DIR.glob("*.json")}
+    assert {"2axis-designed-nav", "1axis-designed-nav"} <= designed
+    assert set(laws.names()) == expected | designed
     for name in laws.names():
         assert isinstance(laws.describe(name), str) and laws.describe(name)
         assert isinstance(laws.defaults(name), dict)

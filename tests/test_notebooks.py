@@ -4,6 +4,7 @@ import pathlib
 
 import nbclient
 import nbformat
+import numpy as np
 import pytest
 
 NOTEBOOKS = pathlib.Path(__file__).resolve().parent.parent / "notebooks"
@@ -35,3 +36,16 @@ def test_observability_notebook_runs(monkeypatch):
     assert set(good) == set(rank) == {"none", "2axis-16pos", "2axis-calib"}
     assert good["none"] < good["2axis-16pos"] <= good["2axis-calib"]
     assert rank["2axis-calib"] == "30/30;" and rank["none"] != "30/30;"
+
+
+@pytest.mark.slow
+def test_design_notebook_runs(monkeypatch, tmp_path):
+    monkeypatch.setenv("ROTOPT_NOTEBOOK_ITERATIONS", "2")
+    lines = _printed(monkeypatch, "03_design_a_law.ipynb").splitlines()
+    final = {
+        ln.split()[0]: float(ln.split()[2]) for ln in lines if " excess " in ln and ln.split()[1] == "final"
+    }
+    assert set(final) == {"this_notebook", "2axis-5min", "2axis-16pos", "2axis-designed-nav"}
+    assert all(np.isfinite(v) and v > 0 for v in final.values())
+    assert (NOTEBOOKS / "designed_law.json").exists()
+    (NOTEBOOKS / "designed_law.json").unlink()

@@ -72,6 +72,36 @@ def test_cycle_criterion_exact_without_rotation():
     nav = ob.Navigation(PRIOR, BASE, duration_s=7200.0, dt_s=10.0, save_dt_s=600.0)
     none = laws.NoRotation()
     assert float(eqx.filter_jit(cc)(none)) == pytest.approx(float(nav(none)), rel=1e-5)
+    final_cc = ob.CycleCriterion(PRIOR, BASE, duration_s=7200.0, n_samples=64, statistic="final")
+    final_nav = ob.Navigation(PRIOR, BASE, duration_s=7200.0, dt_s=10.0, save_dt_s=600.0, statistic="final")
+    assert float(eqx.filter_jit(final_cc)(none)) == pytest.approx(float(final_nav(none)), rel=1e-5)
+
+
+def test_cycle_response_gradient():
+    cr = ob.CycleResponse(PRIOR, BASE, duration_s=7200.0, n_samples=256, statistic="both")
+    law = laws.DesignedFlips.from_flips(laws.get("1axis-4pos", dwell_s=200.0))
+    _check_gradient(cr, law, h=1e-3, rtol=2e-4, key=1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["2axis-16pos", "1axis-4pos"])
+def test_cycle_response_is_the_deterministic_covariance(name):
+    """The exact cycle propagation against the covariance (a second method: RK4 over the horizon
+    with the kinematics at every stage), on a prior of deterministic coefficients of every kind
+    (biases, matrices, asymmetry, delays, g-sensitivity, size effect) and no noise: at every saved
+    time to 5e-3, the midpoint rule's error on the flips."""
+    prior = rotopt.imu.grade("navigation")
+    clean = rotopt.ImuPrior(name="clean", std=prior.std.without_noise())
+    law = laws.get(name)
+    cr = ob.CycleResponse(prior, BASE, duration_s=4 * 3600.0, n_samples=4096)
+    t, h = eqx.filter_jit(cr.series_m)(law)
+    nav = ob.Navigation(clean, BASE, duration_s=4 * 3600.0, dt_s=1.0, save_dt_s=600.0)
+    t_ref, h_ref = nav.series_m(law)
+    np.testing.assert_allclose(np.asarray(t), np.asarray(t_ref))
+    np.testing.assert_allclose(np.asarray(h)[1:], np.asarray(h_ref)[1:], rtol=5e-3)
+    for stat in ob.STATISTICS:
+        one = ob.CycleResponse(prior, BASE, duration_s=4 * 3600.0, n_samples=4096, statistic=stat)
+        assert float(eqx.filter_jit(one)(law)) == pytest.approx(float(ob._statistic(h_ref, stat)), rel=5e-3)
 
 
 def test_calibration_gradient_and_exact_time():

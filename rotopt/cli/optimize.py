@@ -24,8 +24,8 @@ The configuration (TOML, every key optional; see :data:`DEFAULTS` and ``docs/des
     [limits]  max_rate_dps = 10.0; max_accel_dps2 = 10.0; min_dwell_s = 10.0
     [prior]   grade = "navigation"
     [motion]  lat_deg = 58.0                      (fixed base)
-    [nav]     criterion = "covariance" | "cycle"; statistic = "rms" | "final"; hours = 2.0;
-              dt_s = 5.0; save_dt_s = 600.0
+    [nav]     criterion = "response" | "covariance" | "cycle"; statistic = "both" | "rms" | "final";
+              hours = 24.0; dt_s = 1.0 (the covariance's step); save_dt_s = 600.0
     [calib]   hours = 6.0; dt_s = 5.0; interval_s = 10.0; save_dt_s = 600.0; fields = [...]
     [search]  steps = 20; starts = 2; learning_rate = 0.02; init_scale = 0.05; seed = 0;
               penalty_weight = 1000.0; checkpoint_every = 5; calib_weight = 0.5
@@ -58,7 +58,7 @@ DEFAULTS = {
     "limits": {"max_rate_dps": 10.0, "max_accel_dps2": 10.0, "min_dwell_s": 10.0},
     "prior": {"grade": "navigation"},
     "motion": {"lat_deg": 58.0},
-    "nav": {"criterion": "covariance", "statistic": "rms", "hours": 2.0, "dt_s": 5.0, "save_dt_s": 600.0},
+    "nav": {"criterion": "response", "statistic": "both", "hours": 24.0, "dt_s": 1.0, "save_dt_s": 600.0},
     "calib": {"hours": 6.0, "dt_s": 5.0, "interval_s": 10.0, "save_dt_s": 600.0,
               "fields": list(kalman.STANDARD)},
     "search": {"steps": 20, "starts": 2, "learning_rate": 0.02, "init_scale": 0.05, "seed": 0,
@@ -67,6 +67,13 @@ DEFAULTS = {
 }  # fmt: skip
 """Every configuration key and its default (the TOML file overrides any of them)."""
 CALIB_BASELINES = ("2axis-16pos", "2axis-calib")
+NAV_CRITERIA = ("response", "covariance", "cycle")
+"""``[nav] criterion``: what the search minimizes (the report always uses the covariance):
+``response`` :class:`rotopt.objectives.CycleResponse` (deterministic error from one cycle,
+propagated exactly: fast, exact on a fixed base), ``covariance`` the full covariance at
+``dt_s`` (every term; keep ``dt_s`` at half the ramp or less, 1 s for the 2 s ramps of the
+default limits: larger steps alias the ramps and overstate the gyro-delay term), ``cycle``
+:class:`rotopt.objectives.CycleCriterion` (first order, the cheapest)."""
 _KINDS = {int: "a whole number", float: "a number", str: "a string", list: "a list", bool: "true or false"}
 
 
@@ -144,8 +151,8 @@ def _check(cfg) -> None:
             fail(f"[{section}] hours must be in (0, 48], got {c['hours']}")
         if not (math.isfinite(c["dt_s"]) and 1e-3 <= c["dt_s"] <= 60.0):
             fail(f"[{section}] dt_s must be within [0.001, 60] s, got {c['dt_s']}")
-    if cfg["nav"]["criterion"] not in ("covariance", "cycle"):
-        fail(f"[nav] criterion must be 'covariance' or 'cycle', got {cfg['nav']['criterion']!r}")
+    if cfg["nav"]["criterion"] not in NAV_CRITERIA:
+        fail(f"[nav] criterion must be one of {', '.join(NAV_CRITERIA)}, got {cfg['nav']['criterion']!r}")
     if cfg["nav"]["statistic"] not in ob.STATISTICS:
         fail(f"[nav] statistic must be one of {', '.join(ob.STATISTICS)}, got {cfg['nav']['statistic']!r}")
     start = laws.get(cfg["law"]["start"])
@@ -175,8 +182,14 @@ def build(cfg, objective: str):
     nav_duration = _horizon(n)
     nav_cov = ob.Navigation(prior, base, duration_s=nav_duration, dt_s=n["dt_s"], save_dt_s=n["save_dt_s"],
                             statistic=n["statistic"])  # fmt: skip
-    nav_search = (ob.CycleCriterion(prior, base, duration_s=nav_duration, save_dt_s=n["save_dt_s"])
-                  if n["criterion"] == "cycle" else nav_cov)  # fmt: skip
+    if n["criterion"] == "cycle":
+        nav_search = ob.CycleCriterion(prior, base, duration_s=nav_duration, save_dt_s=n["save_dt_s"],
+                                       statistic=n["statistic"])  # fmt: skip
+    elif n["criterion"] == "response":
+        nav_search = ob.CycleResponse(prior, base, duration_s=nav_duration, save_dt_s=n["save_dt_s"],
+                                      statistic=n["statistic"])  # fmt: skip
+    else:
+        nav_search = nav_cov
     c = cfg["calib"]
     model = kalman.CalibrationModel(start, base, prior, fields=tuple(c["fields"]),
                                     reference=kalman.FixedSite(interval_s=c["interval_s"]))  # fmt: skip

@@ -95,3 +95,61 @@ class FlipSequence(AbstractRotationLaw):
         start = mid - 0.5 * np.broadcast_to(np.asarray(self.dwell_s), mid.shape)
         seen = start < duration_s
         return np.minimum(mid, 0.5 * (start + duration_s))[seen]
+
+
+def retrace(law: FlipSequence) -> FlipSequence:
+    """``law``'s steps followed by the way back: the same flips undone in reverse order.
+
+    Positions ``P_0 -> P_1 -> ... -> P_n`` by flips ``theta_1..theta_n`` (dwell ``d_j`` before
+    flip ``j``, at ``P_{j-1}``), then ``P_n -> ... -> P_0`` by ``-theta_n..-theta_1`` with the
+    dwells mirrored: ``d_1`` at the turning point ``P_n``, then ``d_n, ..., d_2``. The cycle
+    closes with no net turn of any gimbal, and it is symmetric in time about the middle of each
+    turning point's dwell (``C(t_m + t) = C(t_m - t)``): every flip is undone by its mirror, and
+    the orientation's first moment about that time vanishes, which is what leaves a slowly
+    drifting bias (a Gauss-Markov bias over a cycle) unmodulated otherwise.
+    """
+    if not isinstance(law, FlipSequence):
+        raise ValueError(f"law: expected a FlipSequence, got {type(law).__name__}")
+    n = len(law.step_axes)
+    dwell = jnp.broadcast_to(law.dwell_s, (n,))
+    rate = law.flip_rate_rps
+    ramp = law.ramp_s
+    return FlipSequence(
+        axes=law.axes,
+        step_axes=law.step_axes + law.step_axes[::-1],
+        step_angles_rad=jnp.concatenate([law.step_angles_rad, -law.step_angles_rad[::-1]]),
+        dwell_s=jnp.concatenate([dwell, dwell[:1], dwell[1:][::-1]]),
+        flip_rate_rps=rate,
+        ramp_s=ramp,
+    )
+
+
+def compact(law: FlipSequence, *, atol_rad: float = 1e-12) -> FlipSequence:
+    """``law`` without its idle steps (zero flip angle): each one's dwell and ramp time (an idle
+    step still takes ``ramp_s``) join the dwell of the next turning step, cyclically, so every
+    position keeps its time over a cycle and the period is unchanged. Concrete (not traceable):
+    the template changes."""
+    if not isinstance(law, FlipSequence):
+        raise ValueError(f"law: expected a FlipSequence, got {type(law).__name__}")
+    angles = np.asarray(law.step_angles_rad, dtype=float)
+    n = angles.size
+    dwell = np.broadcast_to(np.asarray(law.dwell_s, dtype=float), (n,))
+    ramp = float(np.asarray(law.ramp_s))
+    moving = np.flatnonzero(np.abs(angles) > atol_rad)
+    if moving.size == 0:
+        raise ValueError("law: every step is idle; nothing turns")
+    if np.ndim(law.flip_rate_rps) or np.ndim(law.ramp_s):
+        raise ValueError("law: compact needs one flip rate and one ramp for every step")
+    new_dwell = []
+    for k, j in enumerate(moving):
+        prev = moving[k - 1]  # cyclic: the first turning step collects the idle steps at the end
+        idle = [(i % n) for i in range(prev + 1, j + (n if k == 0 else 0))]
+        new_dwell.append(dwell[j] + sum(dwell[i] + ramp for i in idle))
+    return FlipSequence(
+        axes=law.axes,
+        step_axes=tuple(law.step_axes[j] for j in moving),
+        step_angles_rad=jnp.asarray(angles[moving]),
+        dwell_s=jnp.asarray(new_dwell),
+        flip_rate_rps=law.flip_rate_rps,
+        ramp_s=law.ramp_s,
+    )

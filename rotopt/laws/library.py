@@ -10,6 +10,10 @@ dual-axis laws use an outer gimbal about body x (fixed in the housing) carrying 
 azimuth gimbal about sensor z: ``C_s^b = R_x(theta_outer) R_z(theta_inner)``. Flip angles
 are gimbal angles.
 
+Designed laws (``2axis-designed-nav``, ...) are law files in ``rotopt/laws/designed/``, found by
+rotopt's own search; each file's ``"design"`` block holds the command that reproduces it
+(``experiments/design_laws.py``) and what it measured. They take no parameters.
+
 Overridable parameters (datasheet units):
     dwell_s: dwell before each flip, s (flip laws).
     flip_rate_dps: peak gimbal rate of a flip, deg/s (flip laws).
@@ -20,7 +24,9 @@ Overridable parameters (datasheet units):
     turn_deg: angle turned between reversals, deg (continuous laws with reversal).
 """
 
+import json
 import math
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -29,6 +35,7 @@ from rotopt.laws.base import AbstractRotationLaw
 from rotopt.laws.continuous import ContinuousRotation
 from rotopt.laws.fixed import NoRotation
 from rotopt.laws.flips import FlipSequence
+from rotopt.laws.io import load
 from rotopt.units import DEG
 
 # Dual-axis 16-position sequence of Zha, Chang & He (2020), "Comprehensive error compensation
@@ -187,6 +194,22 @@ _LIBRARY = {
         "both gimbals continuous with reversal, 4.5 and 6 deg/s",
     ),
 }
+
+# Laws designed by rotopt: one law file each in designed/ (rotopt.laws.save plus a "design" block
+# with the command that reproduces it and what it measured); no overridable parameters.
+DESIGNED_DIR = Path(__file__).with_name("designed")
+
+
+def _designed():
+    out = {}
+    for path in sorted(DESIGNED_DIR.glob("*.json")):
+        design = json.loads(path.read_text(encoding="utf-8")).get("design", {})
+        text = f"{design.get('description', 'designed by rotopt')} ({design.get('command', path.name)})"
+        out[path.stem] = (lambda path=path: load(path), {}, text)
+    return out
+
+
+_LIBRARY.update(_designed())
 
 _POSITIVE = ("dwell_s", "flip_rate_dps", "ramp_s", "flip_interval_s", "turn_deg")
 

@@ -1,0 +1,57 @@
+"""The designed laws that ship in the library: valid law files, within the gimbal limits, and
+better than the hand-designed laws by the covariance (a second method: the search used the
+cycle response, the verdict is the full covariance with every term and the noise)."""
+
+import json
+
+import numpy as np
+import pytest
+
+import rotopt
+from rotopt import laws
+from rotopt.laws import library
+
+DESIGNED = sorted(p.stem for p in library.DESIGNED_DIR.glob("*.json"))
+BASE = rotopt.motion.Stationary(lat_deg=58.0)
+PRIOR = rotopt.imu.grade("navigation")
+
+
+@pytest.mark.parametrize("name", DESIGNED)
+def test_designed_law_is_a_closed_flip_law_within_the_limits(name):
+    law = laws.get(name)
+    assert isinstance(law, laws.FlipSequence)
+    onehot = np.eye(len(law.axes))[list(law.step_axes)]
+    turns = np.asarray(law.step_angles_rad) @ onehot / (2 * np.pi)
+    np.testing.assert_allclose(turns, 0.0, atol=1e-12)  # no gimbal winds up
+    report = laws.GimbalLimits().check(law)
+    assert report.met, str(report)
+    design = json.loads((library.DESIGNED_DIR / f"{name}.json").read_text())["design"]
+    assert design["command"] == f"python experiments/design_laws.py {name}"
+    assert design["limits_met"] is True
+    assert laws.describe(name).endswith(f"({design['command']})")
+    assert laws.defaults(name) == {}
+    with pytest.raises(ValueError, match="not a parameter"):
+        laws.get(name, dwell_s=10.0)
+
+
+def _final_and_rms(law, hours=24.0):
+    r = rotopt.covariance(law, PRIOR, BASE, duration_s=hours * 3600.0, dt_s=1.0, save_dt_s=600.0, terms=False)
+    h = np.asarray(r.horizontal_rms_m)
+    return float(h[-1]), float(np.sqrt(np.mean(h**2)))
+
+
+@pytest.mark.slow
+def test_dual_axis_design_beats_the_library_by_the_covariance():
+    """24 h at 1 s, every term: the design's excess over the dual-axis floor, at the end and
+    over the day, is below that of 2axis-5min (the best library law at 24 h) and of 2axis-16pos
+    (the best over the day)."""
+    floor = rotopt.invariant_floor(PRIOR, BASE, gimbal_axes=("x", "z"), duration_s=86400.0, dt_s=1.0,
+                                   save_dt_s=600.0).horizontal_rms_m  # fmt: skip
+    floor_final, floor_rms = float(floor[-1]), float(np.sqrt(np.mean(np.asarray(floor) ** 2)))
+    excess = {}
+    for name in ("2axis-designed-nav", "2axis-5min", "2axis-16pos"):
+        final, rms = _final_and_rms(laws.get(name))
+        excess[name] = (float(rotopt.excess_m(final, floor_final)), float(rotopt.excess_m(rms, floor_rms)))
+    d, five, sixteen = excess["2axis-designed-nav"], excess["2axis-5min"], excess["2axis-16pos"]
+    assert d[0] < 0.6 * five[0] and d[0] < sixteen[0], excess
+    assert d[1] < sixteen[1] and d[1] < 0.6 * five[1], excess

@@ -1,0 +1,104 @@
+"""The discrete template search (optimize.anneal) and the flip-law transforms it works with
+(laws.retrace, laws.compact)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rotopt
+from rotopt import laws
+from rotopt import objectives as ob
+from rotopt import optimize as opt
+
+DEG = np.pi / 180.0
+BASE = rotopt.motion.Stationary(lat_deg=58.0)
+
+
+def _flips(step_axes, angles_deg, dwell_s, axes=("x", "z")):
+    return laws.FlipSequence(axes=axes, step_axes=tuple(step_axes),
+                             step_angles_rad=jnp.asarray(angles_deg, dtype=float) * DEG,
+                             dwell_s=jnp.asarray(dwell_s, dtype=float), flip_rate_rps=jnp.asarray(10 * DEG),
+                             ramp_s=jnp.asarray(2.0))  # fmt: skip
+
+
+def test_retrace_closes_and_is_symmetric_in_time():
+    half = _flips((0, 1, 1, 0), (90.0, 90.0, -180.0, 90.0), (15.0, 25.0, 35.0, 45.0))
+    law = laws.retrace(half)
+    onehot = np.eye(2)[list(law.step_axes)]
+    assert np.allclose(np.asarray(law.step_angles_rad) @ onehot, 0.0)
+    # The turning point P_n dwells d_1 = 15 s; its middle is a mirror time of the cycle.
+    dwell, flips = (np.broadcast_to(np.asarray(x), (8,)) for x in law._durations_s())
+    t_mid = float(np.sum(dwell[:4] + flips[:4]) + 0.5 * dwell[4])
+    ts = np.linspace(0.0, float(law.period_s), 397)
+    fwd = jax.vmap(law.angles_rad)(t_mid + ts)
+    back = jax.vmap(law.angles_rad)(t_mid - ts + float(law.period_s))
+    np.testing.assert_allclose(np.asarray(fwd), np.asarray(back), atol=1e-9)
+    # and the orientation's first moment over a cycle about that time vanishes (midpoint rule)
+    period = float(law.period_s)
+    s_rel = (np.arange(2000) + 0.5) / 2000 * period - 0.5 * period
+    c = np.asarray(jax.vmap(lambda a: laws.chain_dcm(law.axes, a))(jax.vmap(law.angles_rad)(t_mid + s_rel)))
+    about_mid = np.max(np.abs(np.tensordot(s_rel, c, axes=1)))
+    about_start = np.max(np.abs(np.tensordot(s_rel + 0.5 * period, c, axes=1)))
+    assert about_mid < 1e-9 * about_start
+
+
+def test_compact_drops_idle_steps_and_keeps_the_cycle():
+    law = _flips(
+        (0, 1, 0, 1, 0, 1), (0.0, 90.0, 90.0, -90.0, -90.0, 0.0), (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+    )
+    c = laws.compact(law)
+    assert c.step_axes == (1, 0, 1, 0)
+    np.testing.assert_allclose(np.asarray(c.step_angles_rad) / DEG, [90.0, 90.0, -90.0, -90.0])
+    np.testing.assert_allclose(np.asarray(c.dwell_s), [60.0 + 2.0 + 10.0 + 2.0 + 20.0, 30.0, 40.0, 50.0])
+    assert float(c.period_s) == pytest.approx(float(law.period_s), rel=1e-14)
+    # the same cycle, started earlier: the first turn of both at the same point of the cycle
+    shift = (10.0 + 2.0 + 20.0) - float(c.dwell_s[0])
+    ts = np.linspace(-shift, 2.0 * float(law.period_s), 1501)
+    np.testing.assert_allclose(np.asarray(jax.vmap(c.angles_rad)(ts)),
+                               np.asarray(jax.vmap(law.angles_rad)(ts + shift)), atol=1e-9)  # fmt: skip
+    with pytest.raises(ValueError, match="idle"):
+        laws.compact(_flips((0, 1), (0.0, 0.0), 10.0))
+
+
+def _bias_only_criterion():
+    """Cycle criterion of the horizontal gyro biases alone: an azimuth flip by 180 deg cancels
+    them exactly, any other angle leaves a residual."""
+    std = rotopt.ImuErrors(gyro_bias_rps=np.array([1e-8, 1e-8, 0.0]))
+    prior = rotopt.ImuPrior(name="bias", std=std)
+    return ob.CycleCriterion(prior, BASE, duration_s=7200.0, n_samples=256)
+
+
+def test_anneal_finds_the_half_turn_and_keeps_the_turns():
+    law = _flips((0, 0), (0.0, 0.0), 60.0, axes=("z",))
+    seen = []
+    r = opt.anneal(_bias_only_criterion(), law, iterations=12, population=8, seed=3,
+                   callback=lambda it, best, law: seen.append(best))  # fmt: skip
+    np.testing.assert_allclose(np.abs(np.asarray(r.law.step_angles_rad)) / DEG, [180.0, 180.0])
+    assert float(np.sum(r.law.step_angles_rad)) == pytest.approx(0.0, abs=1e-12)  # no net turn
+    # the best of the whole lattice the search can reach (a, -a), by a scan with the same criterion
+    crit = _bias_only_criterion()
+    scan = {
+        a: float(crit(_flips((0, 0), (a, -a), 60.0, axes=("z",)))) for a in (-180.0, -90.0, 0.0, 90.0, 180.0)
+    }
+    assert r.loss == pytest.approx(min(scan.values()), rel=1e-12)
+    assert min(scan, key=scan.get) in (-180.0, 180.0) and scan[90.0] > 2.0 * scan[180.0]
+    assert np.all(np.diff(r.history) <= 0.0) and len(seen) == 12
+    again = opt.anneal(_bias_only_criterion(), law, iterations=12, population=8, seed=3)
+    np.testing.assert_array_equal(np.asarray(again.law.step_angles_rad), np.asarray(r.law.step_angles_rad))
+    np.testing.assert_array_equal(again.history, r.history)
+
+
+def test_anneal_arguments_are_validated():
+    law = _flips((0, 0), (0.0, 0.0), 60.0, axes=("z",))
+    crit = _bias_only_criterion()
+    with pytest.raises(ValueError, match="law"):
+        opt.anneal(crit, laws.get("2axis-continuous"), iterations=1)
+    with pytest.raises(ValueError, match="angle_step_deg"):
+        opt.anneal(crit, law, iterations=1, angle_step_deg=70.0)
+    with pytest.raises(ValueError, match="multiples"):
+        opt.anneal(crit, _flips((0, 0), (45.0, -45.0), 60.0, axes=("z",)), iterations=1)
+    with pytest.raises(ValueError, match="iterations"):
+        opt.anneal(crit, law, iterations=0)
+    with pytest.raises(ValueError, match="dwell_choices_s"):
+        opt.anneal(crit, law, iterations=1, dwell_choices_s=(-1.0,))
