@@ -173,6 +173,18 @@ def _weights_sqrt(f, h, save_dt_s, n_saves, statistic):
     return mean if statistic == "rms" else jnp.concatenate([mean, last]) / math.sqrt(2.0)
 
 
+def _check_cycle(prior, motion, duration_s, save_dt_s, n_samples, vertical, statistic):
+    """Arguments of the cycle objectives checked; ``(n_saves, vertical mask)``."""
+    _check_common(prior, motion)
+    n_saves, _ = time_grid(duration_s, save_dt_s, save_dt_s)
+    mask = vertical_mask(vertical)
+    if not (isinstance(n_samples, int) and n_samples >= 16):
+        raise ValueError(f"n_samples: expected a whole number >= 16, got {n_samples!r}")
+    if statistic not in STATISTICS:
+        raise ValueError(f"statistic: expected one of {', '.join(STATISTICS)}, got {statistic!r}")
+    return n_saves, mask
+
+
 def _cycle_forcing(prior, motion, law, vertical, n_samples, duration_s):
     """``(ts (n,), gs (n, 9, p))``: the forcing per unit coefficient times its sigma (flat
     deterministic coefficients, :data:`rotopt.coefficients.DETERMINISTIC` order) at the
@@ -262,13 +274,7 @@ class CycleCriterion(eqx.Module):
 
     def __init__(self, prior, motion, *, duration_s: float, save_dt_s: float = 600.0, n_samples: int = 4096,
                  vertical: Vertical = "held", statistic: str = "rms"):  # fmt: skip
-        _check_common(prior, motion)
-        n_saves, _ = time_grid(duration_s, save_dt_s, save_dt_s)
-        mask = vertical_mask(vertical)
-        if not (isinstance(n_samples, int) and n_samples >= 16):
-            raise ValueError(f"n_samples: expected a whole number >= 16, got {n_samples!r}")
-        if statistic not in STATISTICS:
-            raise ValueError(f"statistic: expected one of {', '.join(STATISTICS)}, got {statistic!r}")
+        n_saves, mask = _check_cycle(prior, motion, duration_s, save_dt_s, n_samples, vertical, statistic)
         self.prior, self.motion, self.statistic = prior, motion, statistic
         self.duration_s, self.n_samples, self.vertical = float(duration_s), n_samples, vertical
         pos = motion.initial_position
@@ -353,13 +359,7 @@ class CycleResponse(eqx.Module):
 
     def __init__(self, prior, motion, *, duration_s: float, save_dt_s: float = 600.0, n_samples: int = 4096,
                  vertical: Vertical = "held", statistic: str = "rms"):  # fmt: skip
-        _check_common(prior, motion)
-        time_grid(duration_s, save_dt_s, save_dt_s)
-        mask = vertical_mask(vertical)
-        if not (isinstance(n_samples, int) and n_samples >= 16):
-            raise ValueError(f"n_samples: expected a whole number >= 16, got {n_samples!r}")
-        if statistic not in STATISTICS:
-            raise ValueError(f"statistic: expected one of {', '.join(STATISTICS)}, got {statistic!r}")
+        _, mask = _check_cycle(prior, motion, duration_s, save_dt_s, n_samples, vertical, statistic)
         self.prior, self.motion, self.statistic = prior, motion, statistic
         self.duration_s, self.save_dt_s = float(duration_s), float(save_dt_s)
         self.n_samples, self.vertical = n_samples, vertical
