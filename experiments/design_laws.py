@@ -121,14 +121,19 @@ DESIGNS = {
 }
 
 
-def verdict(law, prior, base, gimbal_axes, duration_s: float) -> dict:
-    """Final and RMS-over-horizon expected error (every term, 1 s steps), their excess over
-    the floor of ``gimbal_axes``, and the five largest terms at the end, m."""
+def floor_of(prior, base, gimbal_axes, duration_s: float) -> tuple[float, float]:
+    """``(rms, final)`` of the law-invariant floor of ``gimbal_axes`` (1 s steps), m."""
     nav = ob.Navigation(prior, base, duration_s=duration_s, dt_s=1.0, save_dt_s=600.0).with_floor(gimbal_axes)
+    return tuple(float(x) for x in nav.floor_m)
+
+
+def verdict(law, prior, base, floor, duration_s: float) -> dict:
+    """Final and RMS-over-horizon expected error (every term, 1 s steps), their excess over
+    ``floor`` (:func:`floor_of`), and the five largest terms at the end, m."""
     r = rotopt.covariance(law, prior, base, duration_s=duration_s, dt_s=1.0, save_dt_s=600.0)
     h = np.asarray(r.horizontal_rms_m)
     rms, final = float(np.sqrt(np.mean(h**2))), float(h[-1])
-    floor_rms, floor_final = (float(x) for x in nav.floor_m)
+    floor_rms, floor_final = floor
     terms = {k: float(v[-1]) for k, v in r.term_horizontal_rms_m.items()}
     return {
         "final_m": final, "rms_m": rms, "floor_final_m": floor_final, "floor_rms_m": floor_rms,
@@ -162,9 +167,10 @@ def design(name: str, iterations: int | None = None, progress: bool = True) -> d
     law = laws.compact(r.law)
     limits = laws.GimbalLimits().check(law)
     t1 = time.perf_counter()
-    measured = {"designed": verdict(law, prior, base, spec["gimbal_axes"], duration_s)}
+    floor = floor_of(prior, base, spec["gimbal_axes"], duration_s)
+    measured = {"designed": verdict(law, prior, base, floor, duration_s)}
     for other in spec["compare"]:
-        measured[other] = verdict(laws.get(other), prior, base, spec["gimbal_axes"], duration_s)
+        measured[other] = verdict(laws.get(other), prior, base, floor, duration_s)
     f = eqx.filter_jit(crit)
     return {
         "law": law,
@@ -208,8 +214,9 @@ def main(argv=None) -> dict:
         spec, motion = DESIGNS[args.name], MOTIONS[args.verdict_on]()
         prior = rotopt.imu.grade("navigation")
         out = {}
+        floor = floor_of(prior, motion, spec["gimbal_axes"], HOURS * 3600.0)
         for who in (args.name, *spec["compare"]):
-            out[who] = v = verdict(laws.get(who), prior, motion, spec["gimbal_axes"], HOURS * 3600.0)
+            out[who] = v = verdict(laws.get(who), prior, motion, floor, HOURS * 3600.0)
             print(f"{who:22s} on {args.verdict_on}: final {v['final_m']:7.1f} m "
                   f"(excess {v['excess_final_m']:6.1f})  rms {v['rms_m']:7.1f} m "
                   f"(excess {v['excess_rms_m']:6.1f})", flush=True)  # fmt: skip

@@ -185,11 +185,14 @@ def _check_cycle(prior, motion, duration_s, save_dt_s, n_samples, vertical, stat
     return n_saves, mask
 
 
-def _cycle_forcing(prior, motion, law, vertical, n_samples, duration_s):
-    """``(ts (n,), gs (n, 9, p))``: the forcing per unit coefficient times its sigma (flat
+def _cycle_forcing(objective, law):
+    """``(ts (n,), gs (n, 9, p), span)``: the forcing per unit coefficient times its sigma (flat
     deterministic coefficients, :data:`rotopt.coefficients.DETERMINISTIC` order) at the
-    ``n_samples`` midpoints of one cycle of ``law`` (of ``duration_s`` for a law without a
-    finite cycle), vertical rows masked."""
+    ``objective.n_samples`` midpoints of one cycle of ``law`` (of ``objective.duration_s`` for a
+    law without a finite cycle), vertical rows masked, and that span, s; the prior, motion and
+    vertical mode are the objective's."""
+    prior, motion, vertical = objective.prior, objective.motion, objective.vertical
+    n_samples, duration_s = objective.n_samples, objective.duration_s
     mask = vertical_mask(vertical)
     std = prior.std
     flat_sigma = to_vector(std, DETERMINISTIC)
@@ -207,7 +210,7 @@ def _cycle_forcing(prior, motion, law, vertical, n_samples, duration_s):
 
         return jax.jacfwd(forcing)(jnp.zeros_like(flat_sigma)) * mask[:, None] * flat_sigma[None, :]
 
-    return ts, jax.vmap(g)(ts)
+    return ts, jax.vmap(g)(ts), span
 
 
 class CycleCriterion(eqx.Module):
@@ -257,6 +260,7 @@ class CycleCriterion(eqx.Module):
 
     Attributes:
         prior, motion: sensor grade and vehicle motion.
+        system: ``(9, 9)`` ``F`` at the start of the motion, vertical rows masked.
         weights_sqrt: ``(m, 9)`` a square root of ``W`` (``W = L^T L``), m per unit forcing.
         duration_s: the horizon ``W`` averages over, s; static.
         n_samples: points per cycle; static.
@@ -266,6 +270,7 @@ class CycleCriterion(eqx.Module):
 
     prior: ImuPrior
     motion: AbstractMotion
+    system: jax.Array
     weights_sqrt: jax.Array
     duration_s: float = eqx.field(static=True)
     n_samples: int = eqx.field(static=True)
@@ -278,20 +283,17 @@ class CycleCriterion(eqx.Module):
         self.prior, self.motion, self.statistic = prior, motion, statistic
         self.duration_s, self.n_samples, self.vertical = float(duration_s), n_samples, vertical
         pos = motion.initial_position
-        self.weights_sqrt = _weights_sqrt(self._system(mask), _position_rows_m(pos[0], pos[2]),
+        self.system = _system_at_start(motion, mask)
+        self.weights_sqrt = _weights_sqrt(self.system, _position_rows_m(pos[0], pos[2]),
                                           float(save_dt_s), n_saves, statistic)  # fmt: skip
-
-    def _system(self, mask):
-        return _system_at_start(self.motion, mask)
 
     def effective_forcing(self, law):
         """``(9, p)``: ``g_eff`` per unit coefficient times its sigma (the flat deterministic
         coefficients of the prior, in :data:`rotopt.coefficients.DETERMINISTIC` order)."""
-        ts, gs = _cycle_forcing(self.prior, self.motion, law, self.vertical, self.n_samples, self.duration_s)
+        ts, gs, _ = _cycle_forcing(self, law)
         g_bar = jnp.mean(gs, axis=0)
         z_mean = -jnp.mean(ts[:, None, None] * (gs - g_bar[None]), axis=0)
-        f = self._system(vertical_mask(self.vertical))
-        return g_bar + f @ z_mean
+        return g_bar + self.system @ z_mean
 
     def __call__(self, law):
         y = self.weights_sqrt @ self.effective_forcing(law)
@@ -302,20 +304,25 @@ class CycleCriterion(eqx.Module):
         return {f"cycle_{self.statistic}_m": float(eqx.filter_jit(type(self).__call__)(self, law))}
 
 
-def _power_sum(phi, k, bits):
-    """``sum_{j<k} phi^j`` for a traced whole number ``0 <= k < 2**bits``, by binary powers of
-    ``[[phi, I], [0, I]]`` (whose ``k``-th power holds the sum top right)."""
+def _doubling_powers(phi, bits):
+    """``(bits, 2n, 2n)``: ``A^(2^i)`` for ``A = [[phi, I], [0, I]]``, whose ``k``-th power holds
+    ``sum_{j<k} phi^j`` top right."""
     n = phi.shape[0]
     eye = jnp.eye(n)
     aug = jnp.block([[phi, eye], [jnp.zeros((n, n)), eye]])
+    _, table = jax.lax.scan(lambda sq, _: (sq @ sq, sq), aug, None, length=bits)
+    return table
 
-    def body(i, carry):
-        acc, sq = carry
-        acc = jnp.where((k >> i) & 1, acc @ sq, acc)
-        return acc, sq @ sq
 
-    acc, _ = jax.lax.fori_loop(0, bits, body, (jnp.eye(2 * n), aug))
-    return acc[:n, n:]
+def _power_sum(table, k):
+    """``sum_{j<k} phi^j`` for a traced whole number ``0 <= k < 2**len(table)``, from the
+    binary powers of :func:`_doubling_powers`."""
+    n = table.shape[1] // 2
+
+    def body(i, acc):
+        return jnp.where((k >> i) & 1, acc @ table[i], acc)
+
+    return jax.lax.fori_loop(0, table.shape[0], body, jnp.eye(2 * n))[:n, n:]
 
 
 class CycleResponse(eqx.Module):
@@ -369,9 +376,8 @@ class CycleResponse(eqx.Module):
 
     def series_m(self, law):
         """``(t_s, horizontal_rms_m)`` at the saved times (from 0), deterministic part, m."""
-        ts, gs = _cycle_forcing(self.prior, self.motion, law, self.vertical, self.n_samples, self.duration_s)
+        _, gs, span = _cycle_forcing(self, law)
         n, f = self.n_samples, self.system
-        span = 2.0 * n * ts[0]  # the cycle: ts are its midpoints
         d = span / n
         step, half = jsl.expm(f * d), jsl.expm(f * (0.5 * d))
 
@@ -387,6 +393,7 @@ class CycleResponse(eqx.Module):
         phi = es[n]
         saves = jnp.arange(round(self.duration_s / self.save_dt_s) + 1, dtype=float) * self.save_dt_s
         bits = max(1, math.ceil(math.log2(self.duration_s / self.save_dt_s + 2.0)) + 12)
+        table = _doubling_powers(phi, bits)  # shared by every saved time
 
         def at(t):
             k = jnp.floor(t / span)
@@ -394,7 +401,7 @@ class CycleResponse(eqx.Module):
             jf = jnp.clip(jnp.floor(r), 0.0, n - 1.0)
             j = jf.astype(int)
             w = r - jf  # linear in time between the states at j d and (j + 1) d: continuous in the law
-            x_k = _power_sum(phi, k.astype(int), bits) @ ys[n]
+            x_k = _power_sum(table, k.astype(int)) @ ys[n]
             x = (1.0 - w) * (es[j] @ x_k + ys[j]) + w * (es[j + 1] @ x_k + ys[j + 1])
             return jnp.sum((self.rows @ x) ** 2)
 

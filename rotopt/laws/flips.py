@@ -133,13 +133,13 @@ def compact(law: FlipSequence, *, atol_rad: float = 1e-12) -> FlipSequence:
         raise ValueError(f"law: expected a FlipSequence, got {type(law).__name__}")
     angles = np.asarray(law.step_angles_rad, dtype=float)
     n = angles.size
+    if np.ndim(law.flip_rate_rps) or np.ndim(law.ramp_s):
+        raise ValueError("law: compact needs one flip rate and one ramp for every step")
     dwell = np.broadcast_to(np.asarray(law.dwell_s, dtype=float), (n,))
     ramp = float(np.asarray(law.ramp_s))
     moving = np.flatnonzero(np.abs(angles) > atol_rad)
     if moving.size == 0:
         raise ValueError("law: every step is idle; nothing turns")
-    if np.ndim(law.flip_rate_rps) or np.ndim(law.ramp_s):
-        raise ValueError("law: compact needs one flip rate and one ramp for every step")
     new_dwell = []
     for k, j in enumerate(moving):
         prev = moving[k - 1]  # cyclic: the first turning step collects the idle steps at the end
