@@ -38,7 +38,12 @@ or 1-sigma datasheet values from a TOML file, ``--imu-file``) on a fixed base or
   loads it instead of recomputing. A record holds the series on the 60 s grid (``t_s``,
   ``horizontal_rms_m``, ``horizontal_cov_m2``, ``horizontal_band_m`` at the quantiles
   ``horizontal_band_q``, ``sample_horizontal_error_m``), the 10 s heading series
-  (``heading_t_s``, ``sample_heading_error_rad``) and ``term_final_rms_m``.
+  (``heading_t_s``, ``sample_heading_error_rad``), ``term_final_rms_m``, and the batch it was
+  computed in (``group``, the laws of its gimbal count, and that batch's ``group_wall_s``).
+
+The laws still to compute are sampled on the time grid (:func:`rotopt.laws.sample`) and run in
+one batched call per gimbal count, so the covariance and the propagation compile three times
+(no gimbal, one, two), not once per law family and step template.
 
 The expected error is the exact linear covariance of the prior (:func:`rotopt.covariance`);
 the sampled realization is one draw of the prior (``prior.sample``) plus one noise realization,
@@ -60,7 +65,7 @@ import numpy as np
 from tqdm import tqdm
 
 import rotopt
-from rotopt import files, imu, laws, metrics, motion, plots, report
+from rotopt import batch, files, imu, laws, metrics, motion, plots, report
 from rotopt.cli.common import (
     add_motion_options,
     add_prior_options,
@@ -75,6 +80,7 @@ from rotopt.cli.common import (
     warn_if_still,
 )
 from rotopt.cli.limits import SECONDS_PER_STEP, check_run_size, in_range, jobs, output_folder, seed
+from rotopt.integrate import MAX_BLOCK_STEPS
 from rotopt.units import DPH, UG
 
 SAVE_DT_S = 60.0
@@ -138,40 +144,51 @@ def _check_compare(args) -> list[str]:
     return names
 
 
-def evaluate(name: str, prior, base, duration_s: float, dt_s: float, seed: int, law=None) -> dict:
-    """Covariance and one sampled realization of library law ``name`` (or of ``law``, a saved
-    law of that name), as plain lists.
+def evaluate(group: dict, prior, base, duration_s: float, dt_s: float, seed: int) -> list[dict]:
+    """Covariance and one sampled realization of every law of ``group`` (name -> ``(law,
+    description)``, laws with the same number of gimbals), as plain lists, one record per law.
 
-    The realization is saved every :data:`HEADING_DT_S` (its heading error, so that short
-    rotation cycles are not aliased) and its horizontal error is kept every :data:`SAVE_DT_S`,
-    on the covariance's grid.
+    The laws are sampled on the grid (:func:`rotopt.laws.sample`) and stacked, so the whole
+    group runs through one compiled covariance and one compiled propagation, batched under
+    ``jax.vmap``. The realization is the same prior draw and noise for every law; it is saved
+    every :data:`HEADING_DT_S` (its heading error, so that short rotation cycles are not aliased)
+    and its horizontal error is kept every :data:`SAVE_DT_S`, on the covariance's grid.
     """
-    description = laws.describe(name) if law is None else f"saved law {name}"
-    law = laws.get(name) if law is None else law
-    cov = rotopt.covariance(law, prior, base, duration_s=duration_s, dt_s=dt_s, save_dt_s=SAVE_DT_S)
+    names = list(group)
+    stacked = batch.stack([laws.sample(group[n][0], duration_s=duration_s, dt_s=dt_s) for n in names])
+    # A block holds the whole batch: keep it near MAX_BLOCK_STEPS law-steps (cache-sized).
+    block = max(64, MAX_BLOCK_STEPS // len(names))
     key_sample, key_noise = jax.random.split(jax.random.key(seed))
-    run = rotopt.propagate(law, prior.sample(key_sample), base, duration_s=duration_s, dt_s=dt_s,
-                           save_dt_s=HEADING_DT_S, key=key_noise)  # fmt: skip
+    errors = prior.sample(key_sample)
+    grid = dict(duration_s=duration_s, dt_s=dt_s, block_steps=block)
+    cov = jax.vmap(lambda law: rotopt.covariance(law, prior, base, save_dt_s=SAVE_DT_S, **grid))(stacked)
+    run = jax.vmap(lambda law: rotopt.propagate(law, errors, base, save_dt_s=HEADING_DT_S, key=key_noise,
+                                                **grid))(stacked)  # fmt: skip
     every = round(SAVE_DT_S / HEADING_DT_S)
-    rms = np.asarray(cov.horizontal_rms_m)
-    cov_m2 = np.asarray(cov.horizontal_cov_m2)
-    sample = np.asarray(run.horizontal_error_m)[::every]
-    heading = np.asarray(run.attitude_error_rad[:, 2])
-    if not all(np.all(np.isfinite(x)) for x in (rms, cov_m2, sample, heading)):
-        raise ValueError(f"law {name!r}: the propagation diverged (non-finite errors); try a smaller --dt-s")
-    return {
-        "law": name,
-        "description": description,
-        "t_s": np.asarray(cov.t_s).tolist(),
-        "horizontal_rms_m": rms.tolist(),
-        "horizontal_cov_m2": cov_m2.tolist(),
-        "horizontal_band_q": list(BAND_Q),
-        "horizontal_band_m": np.asarray(metrics.horizontal_error_quantiles(cov_m2, BAND_Q)).tolist(),
-        "sample_horizontal_error_m": sample.tolist(),
-        "heading_t_s": np.asarray(run.t_s).tolist(),
-        "sample_heading_error_rad": heading.tolist(),
-        "term_final_rms_m": {k: float(v[-1]) for k, v in cov.term_horizontal_rms_m.items()},
-    }
+    t_s, heading_t_s = np.asarray(cov.t_s)[0].tolist(), np.asarray(run.t_s)[0].tolist()
+    rms_all, cov_all = np.asarray(cov.horizontal_rms_m), np.asarray(cov.horizontal_cov_m2)
+    sample_all, heading_all = np.asarray(run.horizontal_error_m), np.asarray(run.attitude_error_rad[..., 2])
+    terms = {k: np.asarray(v[:, -1]) for k, v in cov.term_horizontal_rms_m.items()}
+    records = []
+    for i, name in enumerate(names):
+        rms, cov_m2, sample, heading = rms_all[i], cov_all[i], sample_all[i, ::every], heading_all[i]
+        if not all(np.all(np.isfinite(x)) for x in (rms, cov_m2, sample, heading)):
+            raise ValueError(f"law {name!r}: the propagation diverged (non-finite errors); try a smaller "
+                             "--dt-s")  # fmt: skip
+        records.append({
+            "law": name,
+            "description": group[name][1],
+            "t_s": t_s,
+            "horizontal_rms_m": rms.tolist(),
+            "horizontal_cov_m2": cov_m2.tolist(),
+            "horizontal_band_q": list(BAND_Q),
+            "horizontal_band_m": np.asarray(metrics.horizontal_error_quantiles(cov_m2, BAND_Q)).tolist(),
+            "sample_horizontal_error_m": sample.tolist(),
+            "heading_t_s": heading_t_s,
+            "sample_heading_error_rad": heading.tolist(),
+            "term_final_rms_m": {k: float(v[i]) for k, v in terms.items()},
+        })  # fmt: skip
+    return records
 
 
 def invariant_floors(chain_axes, prior, base, duration_s: float, dt_s: float) -> dict:
@@ -190,13 +207,16 @@ def _floor_label(axes) -> str:
     return f"floor, {'single axis ' + axes[0] if len(axes) == 1 else 'gimbals ' + '+'.join(axes)}"
 
 
-def _cached_or_computed(name, config, args, prior, base, duration_s, cache) -> dict:
-    """The cached record of law ``name`` if it was computed with the same settings, else a
-    fresh one (written to the cache before it is returned)."""
-    # Through JSON, so that it compares equal to the key read back from the cache.
+def _cache_key(name, config, args) -> dict:
+    """What law ``name``'s record was computed for: the settings, the law and its parameters
+    (through JSON, so that it compares equal to the key read back from the cache)."""
     saved = args.file_laws.get(name)
     params = laws.defaults(name) if saved is None else {"law_file_sha256": saved[1]}
-    key = json.loads(json.dumps({**config, "law": name, "law_params": params}))
+    return json.loads(json.dumps({**config, "law": name, "law_params": params}))
+
+
+def _cached(name, key, args, cache) -> dict | None:
+    """The cached record of law ``name`` if it was computed for ``key``, else ``None``."""
     path = cache / f"{name}.json"
     record = None if args.fresh else files.read_json(path)
     if isinstance(record, dict) and record.get("key") == key:
@@ -204,12 +224,20 @@ def _cached_or_computed(name, config, args, prior, base, duration_s, cache) -> d
     if not args.fresh and path.exists() and not isinstance(record, dict):
         print(f"rotopt: note: {path} is unreadable (an interrupted write?); recomputing law {name!r}",
               file=sys.stderr)  # fmt: skip
+    return None
+
+
+def _computed(group, keys, args, prior, base, duration_s, cache) -> list[dict]:
+    """Fresh records of the laws of ``group`` (see :func:`evaluate`), each written to the cache
+    before they are returned."""
     t0 = time.perf_counter()
-    extra = {} if saved is None else {"law": saved[0]}
-    record = {"key": key, **evaluate(name, prior, base, duration_s, args.dt_s, args.seed, **extra)}
-    record["wall_s"] = time.perf_counter() - t0
-    files.write_json(path, record)
-    return record
+    records = evaluate(group, prior, base, duration_s, args.dt_s, args.seed)
+    wall_s = time.perf_counter() - t0
+    out = []
+    for record in records:
+        out.append({"key": keys[record["law"]], **record, "group": list(group), "group_wall_s": wall_s})
+        files.write_json(cache / f"{record['law']}.json", out[-1])
+    return out
 
 
 def cycle_s(name: str, law=None) -> float | None:
@@ -276,26 +304,39 @@ def run(args) -> int:
         "record_version": 3,  # records hold horizontal_cov_m2, the band and a 10 s heading series
     }
     cache = out / "laws"
-    done = {}
-    # Laws run in parallel threads: XLA compiles and runs outside the GIL, and each law's kernel
-    # is a sequential recursion that keeps one core busy.
+    keys = {n: _cache_key(n, config, args) for n in names}
+    done = {n: r for n in names if (r := _cached(n, keys[n], args, cache)) is not None}
+    # The laws still to compute, grouped by gimbal count: each group is one batched call of one
+    # compiled kernel (see evaluate). The groups, the floors and the projected sensor errors run
+    # in parallel threads (XLA compiles and runs outside the GIL), the largest group first.
+    groups = {}
+    for n in names:
+        if n not in done:
+            description = f"saved law {n}" if n in args.file_laws else laws.describe(n)
+            groups.setdefault(len(built[n].axes), {})[n] = (built[n], description)
+    axes_sets = [law.axes for law in built.values()]
     pool = ThreadPoolExecutor(max_workers=args.jobs)
     try:
-        futures = {pool.submit(_cached_or_computed, n, config, args, prior, base, duration_s, cache): n
-                   for n in names}  # fmt: skip
-        with tqdm(total=len(names), desc="laws", unit="law", file=sys.stderr, dynamic_ncols=True) as bar:
+        futures = {pool.submit(_computed, g, keys, args, prior, base, duration_s, cache): list(g)
+                   for g in sorted(groups.values(), key=len, reverse=True)}  # fmt: skip
+        floors_job = pool.submit(invariant_floors, axes_sets, prior, base, duration_s, args.dt_s)
+        projected_job = pool.submit(projected_sensor_errors, args.lat_deg)
+        with tqdm(total=len(names), initial=len(done), desc="laws", unit="law", file=sys.stderr,
+                  dynamic_ncols=True) as bar:  # fmt: skip
             for future in as_completed(futures):
-                done[futures[future]] = future.result()
-                bar.set_postfix_str(futures[future])
-                bar.update()
+                done.update((r["law"], r) for r in future.result())
+                bar.set_postfix_str(", ".join(futures[future]))
+                bar.update(len(futures[future]))
+        floors, projected = floors_job.result(), projected_job.result()
     except KeyboardInterrupt:
         pool.shutdown(wait=False, cancel_futures=True)
         print(f"rotopt: interrupted; {len(done)} completed law(s) are cached in {cache}", file=sys.stderr)
         return 130
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)  # the other jobs' results are not wanted
+        raise
     pool.shutdown()
     records = [done[n] for n in names]
-
-    floors = invariant_floors([law.axes for law in built.values()], prior, base, duration_s, args.dt_s)
     floors_m = {n: float(floors[law.axes][1][-1]) for n, law in built.items() if law.axes in floors}
     cycles = {n: cycle_s(n, law) for n, law in built.items()}
     rows = report.summarize(records, args.hours, baseline=BASELINE, cycles_s=cycles, floors_m=floors_m)
@@ -306,7 +347,6 @@ def run(args) -> int:
     plots.position_error(records, out / "position_error.png", f"Horizontal position error: {where}",
                          floors={_floor_label(axes): tr for axes, tr in floors.items()})  # fmt: skip
     plots.term_budget(records, out / "term_budget.png", f"Error budget at the final time: {where}")
-    projected = projected_sensor_errors(args.lat_deg)
     fig3 = "1 deg/h, 0.01 m/s², 100 ppm, 3 arcmin"
     plots.projected_errors(projected, out / "projected_errors.png",
                            f"Sensor errors in body axes, C_s^b(t) δω^s and C_s^b(t) δf^s ({fig3}), "

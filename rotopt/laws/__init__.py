@@ -8,6 +8,7 @@ from rotopt.laws.flips import FlipSequence, compact, retrace
 from rotopt.laws.gimbal_limits import GimbalLimits, LimitCheck, LimitsReport
 from rotopt.laws.io import load, save
 from rotopt.laws.library import defaults, describe, get, names
+from rotopt.laws.sampled import SampledLaw, sample
 
 __all__ = [
     "AbstractDesignableLaw",
@@ -31,6 +32,8 @@ __all__ = [
     "names",
     "partition",
     "retrace",
+    "SampledLaw",
+    "sample",
     "save",
     "trainable",
 ]

@@ -1,0 +1,92 @@
+"""A law given by its gimbal states on a uniform time grid: one compiled kernel for many laws.
+
+The engines (:func:`rotopt.covariance`, :func:`rotopt.propagate`) are compiled once per law
+*family and structure*: a flip sequence of 16 steps and one of 8 are different programs, and
+compiling the 24 h covariance takes seconds. :func:`sample` evaluates a law once, vectorized, on
+the points the engines will ask for (the RK4 stage times ``k dt / 2`` of a step ``dt``) and
+returns a :class:`SampledLaw`: the same gimbal states as data. Every sampled law with the same
+number of gimbals and the same grid has the same structure and shapes, so the engines compile
+once for all of them (``rotopt compare`` runs 15 library laws through 3 compiled kernels).
+
+On the grid points a sampled law returns exactly the states the law computes there; between
+them it interpolates linearly (a DCM so interpolated is not orthonormal to second order in the
+spacing: use a sampled law only on its own grid). Outside ``[0, duration_s]`` it holds the end
+values. It is differentiable in the sampled states, not in the original law's parameters
+through time: design with the law itself.
+"""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from rotopt.laws.base import AbstractRotationLaw, GimbalState
+
+
+class SampledLaw(AbstractRotationLaw):
+    """Gimbal states of a law tabulated every ``spacing_s`` from ``t = 0``.
+
+    Attributes:
+        axes: gimbal chain of the sampled law, outermost first; static.
+        spacing_s: grid spacing, s.
+        angles: ``(N, n_axes)`` gimbal angles, rad.
+        C_sb: ``(N, 3, 3)`` sensor-to-body DCMs.
+        omega_bs_s_rps: ``(N, 3)`` gimbal rates in sensor axes, rad/s.
+        omegadot_bs_s_rps2: ``(N, 3)`` their derivatives, rad/s^2.
+    """
+
+    axes: tuple[str, ...] = eqx.field(static=True)
+    spacing_s: Float[Array, ""]
+    angles: Float[Array, "points axes"]
+    C_sb: Float[Array, "points 3 3"]
+    omega_bs_s_rps: Float[Array, "points 3"]
+    omegadot_bs_s_rps2: Float[Array, "points 3"]
+
+    def _interpolate(self, t, table):
+        n = table.shape[0]
+        u = jnp.clip(jnp.asarray(t, dtype=float) / self.spacing_s, 0.0, n - 1.0)
+        i = jnp.clip(jnp.floor(u).astype(int), 0, n - 2)
+        w = u - i.astype(float)
+        return table[i] * (1.0 - w) + table[i + 1] * w
+
+    def angles_rad(self, t):
+        return self._interpolate(t, self.angles)
+
+    def __call__(self, t) -> GimbalState:
+        def at(table):
+            return self._interpolate(t, table)
+
+        return GimbalState(
+            at(self.angles), at(self.C_sb), at(self.omega_bs_s_rps), at(self.omegadot_bs_s_rps2)
+        )
+
+
+@eqx.filter_jit
+def _states(law, t):
+    return jax.vmap(law)(t)
+
+
+def sample(law: AbstractRotationLaw, *, duration_s: float, dt_s: float) -> SampledLaw:
+    """``law`` tabulated on the RK4 stage times of steps ``dt_s`` over ``[0, duration_s]`` (the
+    ``2 duration_s / dt_s + 1`` points ``k dt_s / 2``): the engines run on it with the same
+    ``dt_s`` and horizon exactly as on ``law`` (the same gimbal states at every stage), and
+    compile once for every sampled law of that gimbal count and grid. Memory: 17 floats a point
+    (24 h at 1 s: 23.5 MB)."""
+    if not isinstance(law, AbstractRotationLaw):
+        raise ValueError(f"law: expected a rotation law (rotopt.laws.get(name)), got {type(law).__name__}")
+    for name, value in (("duration_s", duration_s), ("dt_s", dt_s)):
+        if not (math.isfinite(float(value)) and float(value) > 0.0):
+            raise ValueError(f"{name}: must be a finite positive number of seconds, got {value!r}")
+    spacing = 0.5 * float(dt_s)
+    n = round(float(duration_s) / spacing) + 1
+    g = _states(law, jnp.arange(n, dtype=float) * spacing)
+    return SampledLaw(
+        axes=law.axes,
+        spacing_s=jnp.asarray(spacing),
+        angles=g.angles_rad.reshape(n, len(law.axes)),
+        C_sb=g.C_sb,
+        omega_bs_s_rps=g.omega_bs_s_rps,
+        omegadot_bs_s_rps2=g.omegadot_bs_s_rps2,
+    )
