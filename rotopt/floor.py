@@ -241,13 +241,16 @@ def invariant_floor(
             {f: jnp.asarray(d.get(f, np.zeros(s))) for f, s in DETERMINISTIC.items()} for _, _, d in parts
         ]
         sigmas = jnp.asarray([s for _, s, _ in parts])
+        # Padded with zero directions to a multiple of 8: the floors of the gimbal sets (9 parts
+        # for two gimbals, up to 16 for one) share one compiled forward-mode propagation.
+        directions += [{f: jnp.zeros(s) for f, s in DETERMINISTIC.items()}] * (-len(parts) % 8)
 
         def horizontal(c):
             fields = {f: sum(ci * d[f] for ci, d in zip(c, directions)) for f in DETERMINISTIC}
             e = eqx.tree_at(lambda e: [getattr(e, f) for f in DETERMINISTIC], zero, list(fields.values()))
             return propagate(none, e, motion, **horizon).position_error_m[:, :2]
 
-        sens = jax.jacfwd(horizontal)(jnp.zeros(len(parts)))  # (N, 2, n_parts)
+        sens = jax.jacfwd(horizontal)(jnp.zeros(len(directions)))[..., : len(parts)]  # (N, 2, n_parts)
         var = jnp.sum(sens**2, axis=1) * sigmas[None, :] ** 2
         for i, (term, _, _) in enumerate(parts):
             terms[term] = terms.get(term, 0.0) + var[:, i]

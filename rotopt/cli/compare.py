@@ -155,15 +155,23 @@ def evaluate(group: dict, prior, base, duration_s: float, dt_s: float, seed: int
     and its horizontal error is kept every :data:`SAVE_DT_S`, on the covariance's grid.
     """
     names = list(group)
-    stacked = batch.stack([laws.sample(group[n][0], duration_s=duration_s, dt_s=dt_s) for n in names])
+    # A law without gimbals is run as it is: it has nothing to sample.
+    sampled = [law if not law.axes else laws.sample(law, duration_s=duration_s, dt_s=dt_s)
+               for law, _ in group.values()]  # fmt: skip
     # A block holds the whole batch: keep it near MAX_BLOCK_STEPS law-steps (cache-sized).
     block = max(64, MAX_BLOCK_STEPS // len(names))
     key_sample, key_noise = jax.random.split(jax.random.key(seed))
     errors = prior.sample(key_sample)
     grid = dict(duration_s=duration_s, dt_s=dt_s, block_steps=block)
-    cov = jax.vmap(lambda law: rotopt.covariance(law, prior, base, save_dt_s=SAVE_DT_S, **grid))(stacked)
-    run = jax.vmap(lambda law: rotopt.propagate(law, errors, base, save_dt_s=HEADING_DT_S, key=key_noise,
-                                                **grid))(stacked)  # fmt: skip
+
+    def both(law):
+        cov = rotopt.covariance(law, prior, base, save_dt_s=SAVE_DT_S, **grid)
+        return cov, rotopt.propagate(law, errors, base, save_dt_s=HEADING_DT_S, key=key_noise, **grid)
+
+    if len(names) == 1:  # unbatched: for the law none, the floors' noise covariance shares its kernel
+        cov, run = jax.tree.map(lambda x: x[None], both(sampled[0]))
+    else:  # axis_size: laws without array parameters have nothing to map over
+        cov, run = jax.vmap(both, axis_size=len(names))(batch.stack(sampled))
     every = round(SAVE_DT_S / HEADING_DT_S)
     t_s, heading_t_s = np.asarray(cov.t_s)[0].tolist(), np.asarray(run.t_s)[0].tolist()
     rms_all, cov_all = np.asarray(cov.horizontal_rms_m), np.asarray(cov.horizontal_cov_m2)
