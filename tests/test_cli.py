@@ -104,12 +104,9 @@ def test_compare_recomputes_when_fresh_or_settings_change(tmp_path, monkeypatch,
 
 
 def _fake_evaluate(calls):
-    """A stand-in for ``rotopt.cli.compare.evaluate``: records its arguments, returns tiny records."""
+    """A stand-in for ``rotopt.cli.compare.evaluate``: records its arguments, returns a tiny record."""
 
-    def fake(group, prior, base, duration_s, dt_s, seed):
-        return [one(name, prior, base, duration_s, seed) for name in group]
-
-    def one(name, prior, base, duration_s, seed):
+    def fake(name, prior, base, duration_s, dt_s, seed):
         calls.append((name, seed, prior, base))
         n = round(duration_s / 60.0) + 1
         return {

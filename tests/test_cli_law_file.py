@@ -37,11 +37,8 @@ def test_compare_shows_a_saved_law_beside_the_library_laws(law_file, tmp_path, m
     path, law = law_file
     seen = {}
 
-    def fake(group, prior, base, duration_s, dt_s, seed):
-        seen.update({name: law for name, (law, _) in group.items()})
-        return [one(name, duration_s) for name in group]
-
-    def one(name, duration_s):
+    def fake(name, prior, base, duration_s, dt_s, seed, law=None):
+        seen[name] = law
         n = round(duration_s / 60.0) + 1
         return {"law": name, "description": "fake", "t_s": [60.0 * i for i in range(n)],
                 "horizontal_rms_m": [1.0 + i for i in range(n)], "horizontal_band_q": [0.05, 0.95],
@@ -58,7 +55,7 @@ def test_compare_shows_a_saved_law_beside_the_library_laws(law_file, tmp_path, m
     assert cli.main(argv) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["config"]["laws"] == ["none", "my-design"]
-    assert isinstance(seen["none"], laws.NoRotation) and isinstance(seen["my-design"], laws.DesignedFlips)
+    assert seen["none"] is None and isinstance(seen["my-design"], laws.DesignedFlips)
     row = summary["laws"][1]
     assert row["law"] == "my-design" and row["floor_m"] is not None  # the dual-axis floor
     # The cache is keyed by the file's contents: a changed file is recomputed.

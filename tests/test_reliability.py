@@ -160,12 +160,7 @@ def test_every_datasheet_key_has_a_range_and_a_unit_and_the_grades_fit():
 # --- zero errors, empty files, laws that never turn ---------------------------------------------
 
 
-def _zero_evaluate(group, prior, base, duration_s, dt_s, seed):
-    """A stand-in for ``rotopt.cli.compare.evaluate``: zero records of the laws of ``group``."""
-    return [_zero_record(name, duration_s) for name in group]
-
-
-def _zero_record(name, duration_s):
+def _zero_evaluate(name, prior, base, duration_s, dt_s, seed):
     n = round(duration_s / 60.0) + 1
     return {
         "law": name,
@@ -202,7 +197,7 @@ def test_all_zero_prior_gives_null_improvement_and_says_so(toml, tmp_path, monke
 
 
 def test_summary_of_a_law_with_zero_error():
-    records = [_zero_record(name, 120.0) for name in ("none", "1axis-4pos")]
+    records = [_zero_evaluate(name, None, None, 120.0, 1.0, 0) for name in ("none", "1axis-4pos")]
     records[0]["horizontal_rms_m"][-1] = 5.0
     rows = report.summarize(records, hours=1.0)
     assert rows[0]["improvement_over_none"] == 1.0 and rows[1]["improvement_over_none"] is None
@@ -347,9 +342,9 @@ def test_stale_temporary_files_of_a_killed_run_are_removed(tmp_path):
 def test_unreadable_cache_record_is_recomputed_with_a_note(tmp_path, monkeypatch, capsys):
     calls = []
 
-    def evaluate(group, *args):
-        calls.extend(group)
-        return _zero_evaluate(group, *args)
+    def evaluate(*args):
+        calls.append(args[0])
+        return _zero_evaluate(*args)
 
     monkeypatch.setattr(cli.compare, "evaluate", evaluate)
     monkeypatch.setattr(cli.compare, "projected_sensor_errors", lambda lat_deg: None)
@@ -371,7 +366,7 @@ def test_heading_oscillation_is_over_the_law_cycles_not_the_schuler_swing():
     t = np.arange(0.0, 3600.0 + 1.0, 10.0)
     arcsec = 1.0 / units.ARCSEC_PER_RAD
     psi = arcsec * (30.0 * np.sin(2.0 * np.pi * t / 5063.0) + np.sin(2.0 * np.pi * t / 124.0))
-    record = {**_zero_record("1axis-reversal", 3600.0), "heading_t_s": t.tolist(),
+    record = {**_zero_evaluate("1axis-reversal", None, None, 3600.0, 1.0, 0), "heading_t_s": t.tolist(),
               "sample_heading_error_rad": psi.tolist()}  # fmt: skip
     row = report.summarize([record], hours=1.0, cycles_s={"1axis-reversal": 124.0})[0]
     assert row["heading_oscillation_arcsec"] == pytest.approx(2.0, rel=0.15)
@@ -392,7 +387,7 @@ def test_docs_figures_script_copies_the_compare_figures(tmp_path, monkeypatch):
     spec.loader.exec_module(docs)
 
     def evaluate(*args):  # 0.1 h: seven saved minutes, 1 m RMS throughout
-        return [{**r, "horizontal_rms_m": [1.0] * 7} for r in _zero_evaluate(*args)]
+        return {**_zero_evaluate(*args), "horizontal_rms_m": [1.0] * 7}
 
     monkeypatch.setattr(cli.compare, "evaluate", evaluate)
     monkeypatch.setattr(cli.compare, "projected_sensor_errors", lambda lat_deg: None)

@@ -38,12 +38,11 @@ or 1-sigma datasheet values from a TOML file, ``--imu-file``) on a fixed base or
   loads it instead of recomputing. A record holds the series on the 60 s grid (``t_s``,
   ``horizontal_rms_m``, ``horizontal_cov_m2``, ``horizontal_band_m`` at the quantiles
   ``horizontal_band_q``, ``sample_horizontal_error_m``), the 10 s heading series
-  (``heading_t_s``, ``sample_heading_error_rad``), ``term_final_rms_m``, and the batch it was
-  computed in (``group``, the laws of its gimbal count, and that batch's ``group_wall_s``).
+  (``heading_t_s``, ``sample_heading_error_rad``), ``term_final_rms_m`` and ``wall_s``.
 
-The laws still to compute are sampled on the time grid (:func:`rotopt.laws.sample`) and run in
-one batched call per gimbal count, so the covariance and the propagation compile three times
-(no gimbal, one, two), not once per law family and step template.
+The laws with gimbals run sampled on the time grid (:func:`rotopt.laws.sample`), so the
+covariance and the propagation compile three times (no gimbal, one, two), not once per law
+family and step template.
 
 The expected error is the exact linear covariance of the prior (:func:`rotopt.covariance`);
 the sampled realization is one draw of the prior (``prior.sample``) plus one noise realization,
@@ -56,6 +55,7 @@ import hashlib
 import json
 import math
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
@@ -65,7 +65,7 @@ import numpy as np
 from tqdm import tqdm
 
 import rotopt
-from rotopt import batch, files, imu, laws, metrics, motion, plots, report
+from rotopt import files, imu, laws, metrics, motion, plots, report
 from rotopt.cli.common import (
     add_motion_options,
     add_prior_options,
@@ -80,7 +80,6 @@ from rotopt.cli.common import (
     warn_if_still,
 )
 from rotopt.cli.limits import SECONDS_PER_STEP, check_run_size, in_range, jobs, output_folder, seed
-from rotopt.integrate import MAX_BLOCK_STEPS
 from rotopt.units import DPH, UG
 
 SAVE_DT_S = 60.0
@@ -144,59 +143,46 @@ def _check_compare(args) -> list[str]:
     return names
 
 
-def evaluate(group: dict, prior, base, duration_s: float, dt_s: float, seed: int) -> list[dict]:
-    """Covariance and one sampled realization of every law of ``group`` (name -> ``(law,
-    description)``, laws with the same number of gimbals), as plain lists, one record per law.
+def evaluate(name: str, prior, base, duration_s: float, dt_s: float, seed: int, law=None) -> dict:
+    """Covariance and one sampled realization of library law ``name`` (or of ``law``, a saved
+    law of that name), as plain lists.
 
-    The laws are sampled on the grid (:func:`rotopt.laws.sample`) and stacked, so the whole
-    group runs through one compiled covariance and one compiled propagation, batched under
-    ``jax.vmap``. The realization is the same prior draw and noise for every law; it is saved
-    every :data:`HEADING_DT_S` (its heading error, so that short rotation cycles are not aliased)
-    and its horizontal error is kept every :data:`SAVE_DT_S`, on the covariance's grid.
+    A law with gimbals runs sampled on the grid (:func:`rotopt.laws.sample`): the same numbers,
+    and one compiled covariance and propagation for every law of its gimbal count. The law
+    ``none`` runs as it is; the floors' noise covariance (of ``none``) shares its kernel.
+
+    The realization is saved every :data:`HEADING_DT_S` (its heading error, so that short
+    rotation cycles are not aliased) and its horizontal error is kept every :data:`SAVE_DT_S`,
+    on the covariance's grid.
     """
-    names = list(group)
-    # A law without gimbals is run as it is: it has nothing to sample.
-    sampled = [law if not law.axes else laws.sample(law, duration_s=duration_s, dt_s=dt_s)
-               for law, _ in group.values()]  # fmt: skip
-    # A block holds the whole batch: keep it near MAX_BLOCK_STEPS law-steps (cache-sized).
-    block = max(64, MAX_BLOCK_STEPS // len(names))
+    description = laws.describe(name) if law is None else f"saved law {name}"
+    law = laws.get(name) if law is None else law
+    if law.axes:  # sampled, every law of a gimbal count runs through one compiled kernel
+        law = laws.sample(law, duration_s=duration_s, dt_s=dt_s)
+    cov = rotopt.covariance(law, prior, base, duration_s=duration_s, dt_s=dt_s, save_dt_s=SAVE_DT_S)
     key_sample, key_noise = jax.random.split(jax.random.key(seed))
-    errors = prior.sample(key_sample)
-    grid = dict(duration_s=duration_s, dt_s=dt_s, block_steps=block)
-
-    def both(law):
-        cov = rotopt.covariance(law, prior, base, save_dt_s=SAVE_DT_S, **grid)
-        return cov, rotopt.propagate(law, errors, base, save_dt_s=HEADING_DT_S, key=key_noise, **grid)
-
-    if len(names) == 1:  # unbatched: for the law none, the floors' noise covariance shares its kernel
-        cov, run = jax.tree.map(lambda x: x[None], both(sampled[0]))
-    else:  # axis_size: laws without array parameters have nothing to map over
-        cov, run = jax.vmap(both, axis_size=len(names))(batch.stack(sampled))
+    run = rotopt.propagate(law, prior.sample(key_sample), base, duration_s=duration_s, dt_s=dt_s,
+                           save_dt_s=HEADING_DT_S, key=key_noise)  # fmt: skip
     every = round(SAVE_DT_S / HEADING_DT_S)
-    t_s, heading_t_s = np.asarray(cov.t_s)[0].tolist(), np.asarray(run.t_s)[0].tolist()
-    rms_all, cov_all = np.asarray(cov.horizontal_rms_m), np.asarray(cov.horizontal_cov_m2)
-    sample_all, heading_all = np.asarray(run.horizontal_error_m), np.asarray(run.attitude_error_rad[..., 2])
-    terms = {k: np.asarray(v[:, -1]) for k, v in cov.term_horizontal_rms_m.items()}
-    records = []
-    for i, name in enumerate(names):
-        rms, cov_m2, sample, heading = rms_all[i], cov_all[i], sample_all[i, ::every], heading_all[i]
-        if not all(np.all(np.isfinite(x)) for x in (rms, cov_m2, sample, heading)):
-            raise ValueError(f"law {name!r}: the propagation diverged (non-finite errors); try a smaller "
-                             "--dt-s")  # fmt: skip
-        records.append({
-            "law": name,
-            "description": group[name][1],
-            "t_s": t_s,
-            "horizontal_rms_m": rms.tolist(),
-            "horizontal_cov_m2": cov_m2.tolist(),
-            "horizontal_band_q": list(BAND_Q),
-            "horizontal_band_m": np.asarray(metrics.horizontal_error_quantiles(cov_m2, BAND_Q)).tolist(),
-            "sample_horizontal_error_m": sample.tolist(),
-            "heading_t_s": heading_t_s,
-            "sample_heading_error_rad": heading.tolist(),
-            "term_final_rms_m": {k: float(v[i]) for k, v in terms.items()},
-        })  # fmt: skip
-    return records
+    rms = np.asarray(cov.horizontal_rms_m)
+    cov_m2 = np.asarray(cov.horizontal_cov_m2)
+    sample = np.asarray(run.horizontal_error_m)[::every]
+    heading = np.asarray(run.attitude_error_rad[:, 2])
+    if not all(np.all(np.isfinite(x)) for x in (rms, cov_m2, sample, heading)):
+        raise ValueError(f"law {name!r}: the propagation diverged (non-finite errors); try a smaller --dt-s")
+    return {
+        "law": name,
+        "description": description,
+        "t_s": np.asarray(cov.t_s).tolist(),
+        "horizontal_rms_m": rms.tolist(),
+        "horizontal_cov_m2": cov_m2.tolist(),
+        "horizontal_band_q": list(BAND_Q),
+        "horizontal_band_m": np.asarray(metrics.horizontal_error_quantiles(cov_m2, BAND_Q)).tolist(),
+        "sample_horizontal_error_m": sample.tolist(),
+        "heading_t_s": np.asarray(run.t_s).tolist(),
+        "sample_heading_error_rad": heading.tolist(),
+        "term_final_rms_m": {k: float(v[-1]) for k, v in cov.term_horizontal_rms_m.items()},
+    }
 
 
 def invariant_floors(chain_axes, prior, base, duration_s: float, dt_s: float) -> dict:
@@ -215,16 +201,14 @@ def _floor_label(axes) -> str:
     return f"floor, {'single axis ' + axes[0] if len(axes) == 1 else 'gimbals ' + '+'.join(axes)}"
 
 
-def _cache_key(name, config, args) -> dict:
-    """What law ``name``'s record was computed for: the settings, the law and its parameters
-    (through JSON, so that it compares equal to the key read back from the cache)."""
+def _cached_or_computed(name, config, args, prior, base, duration_s, cache, compiled=None) -> dict:
+    """The cached record of law ``name`` if it was computed with the same settings, else a
+    fresh one (written to the cache before it is returned). ``compiled``: an event to wait for
+    before computing (the first law of the same gimbal count, which compiles the kernels)."""
+    # Through JSON, so that it compares equal to the key read back from the cache.
     saved = args.file_laws.get(name)
     params = laws.defaults(name) if saved is None else {"law_file_sha256": saved[1]}
-    return json.loads(json.dumps({**config, "law": name, "law_params": params}))
-
-
-def _cached(name, key, args, cache) -> dict | None:
-    """The cached record of law ``name`` if it was computed for ``key``, else ``None``."""
+    key = json.loads(json.dumps({**config, "law": name, "law_params": params}))
     path = cache / f"{name}.json"
     record = None if args.fresh else files.read_json(path)
     if isinstance(record, dict) and record.get("key") == key:
@@ -232,20 +216,34 @@ def _cached(name, key, args, cache) -> dict | None:
     if not args.fresh and path.exists() and not isinstance(record, dict):
         print(f"rotopt: note: {path} is unreadable (an interrupted write?); recomputing law {name!r}",
               file=sys.stderr)  # fmt: skip
-    return None
-
-
-def _computed(group, keys, args, prior, base, duration_s, cache) -> list[dict]:
-    """Fresh records of the laws of ``group`` (see :func:`evaluate`), each written to the cache
-    before they are returned."""
+    if compiled is not None:
+        compiled.wait()
     t0 = time.perf_counter()
-    records = evaluate(group, prior, base, duration_s, args.dt_s, args.seed)
-    wall_s = time.perf_counter() - t0
-    out = []
-    for record in records:
-        out.append({"key": keys[record["law"]], **record, "group": list(group), "group_wall_s": wall_s})
-        files.write_json(cache / f"{record['law']}.json", out[-1])
-    return out
+    extra = {} if saved is None else {"law": saved[0]}
+    record = {"key": key, **evaluate(name, prior, base, duration_s, args.dt_s, args.seed, **extra)}
+    record["wall_s"] = time.perf_counter() - t0
+    files.write_json(path, record)
+    return record
+
+
+def _compile_order(names, built) -> list[tuple]:
+    """``(name, wait, sets)`` for every law: the first law of each gimbal count first; it sets
+    the event ``sets`` when done, and the later laws of its gimbal count ``wait`` for it, so that
+    each compiled kernel is compiled once, not by two threads at once."""
+    firsts = {}
+    for n in names:
+        firsts.setdefault(len(built[n].axes), n)
+    events = {k: threading.Event() for k in firsts}
+    order = [(n, None, events[k]) for k, n in firsts.items()]
+    return order + [(n, events[len(built[n].axes)], None) for n in names if n not in firsts.values()]
+
+
+def _law_job(name, wait, sets, *args):
+    try:
+        return _cached_or_computed(name, *args, compiled=wait)
+    finally:
+        if sets is not None:
+            sets.set()
 
 
 def cycle_s(name: str, law=None) -> float | None:
@@ -312,29 +310,24 @@ def run(args) -> int:
         "record_version": 3,  # records hold horizontal_cov_m2, the band and a 10 s heading series
     }
     cache = out / "laws"
-    keys = {n: _cache_key(n, config, args) for n in names}
-    done = {n: r for n in names if (r := _cached(n, keys[n], args, cache)) is not None}
-    # The laws still to compute, grouped by gimbal count: each group is one batched call of one
-    # compiled kernel (see evaluate). The groups, the floors and the projected sensor errors run
-    # in parallel threads (XLA compiles and runs outside the GIL), the largest group first.
-    groups = {}
-    for n in names:
-        if n not in done:
-            description = f"saved law {n}" if n in args.file_laws else laws.describe(n)
-            groups.setdefault(len(built[n].axes), {})[n] = (built[n], description)
-    axes_sets = [law.axes for law in built.values()]
+    done = {}
+    # Laws run in parallel threads (XLA compiles and runs outside the GIL), beside the floors and
+    # the projected sensor errors; the first law of each gimbal count compiles its kernels alone.
     pool = ThreadPoolExecutor(max_workers=args.jobs)
     try:
-        futures = {pool.submit(_computed, g, keys, args, prior, base, duration_s, cache): list(g)
-                   for g in sorted(groups.values(), key=len, reverse=True)}  # fmt: skip
-        floors_job = pool.submit(invariant_floors, axes_sets, prior, base, duration_s, args.dt_s)
+        order = _compile_order(names, built)
+        futures = {pool.submit(_law_job, *job, config, args, prior, base, duration_s, cache): job[0]
+                   for job in order[: len({len(law.axes) for law in built.values()})]}  # fmt: skip
+        floors_job = pool.submit(invariant_floors, [law.axes for law in built.values()], prior, base,
+                                 duration_s, args.dt_s)  # fmt: skip
         projected_job = pool.submit(projected_sensor_errors, args.lat_deg)
-        with tqdm(total=len(names), initial=len(done), desc="laws", unit="law", file=sys.stderr,
-                  dynamic_ncols=True) as bar:  # fmt: skip
+        futures.update({pool.submit(_law_job, *job, config, args, prior, base, duration_s, cache): job[0]
+                        for job in order[len(futures):]})  # fmt: skip
+        with tqdm(total=len(names), desc="laws", unit="law", file=sys.stderr, dynamic_ncols=True) as bar:
             for future in as_completed(futures):
-                done.update((r["law"], r) for r in future.result())
-                bar.set_postfix_str(", ".join(futures[future]))
-                bar.update(len(futures[future]))
+                done[futures[future]] = future.result()
+                bar.set_postfix_str(futures[future])
+                bar.update()
         floors, projected = floors_job.result(), projected_job.result()
     except KeyboardInterrupt:
         pool.shutdown(wait=False, cancel_futures=True)
