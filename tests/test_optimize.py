@@ -96,11 +96,15 @@ def test_starts_differ_and_start_zero_is_the_initial_law():
 @pytest.mark.slow
 def test_finds_the_best_dwell_of_a_grid_scan():
     """One parameter, the dwell of a 4-position azimuth law, with the real covariance over 2 h:
-    a gyro bias wants short dwells, a scale-factor asymmetry (a cost of every flip) long ones."""
+    a gyro bias wants short dwells, a scale-factor asymmetry (a cost of every flip) long ones.
+
+    At 2 s steps, which resolve the flips' 2 s ramps: at 10 s steps the loss jumps by 1.5 %
+    between dwells 0.5 s apart (where a flip falls between the stage points), and which of
+    those dips a descent lands in depends on rounding."""
     base = rotopt.motion.Stationary(lat_deg=58.0)
     std = rotopt.ImuErrors.from_datasheet(gyro_bias_dph=0.01, gyro_asymmetry_ppm=2.0)
     prior = rotopt.ImuPrior(name="test", std=std)
-    nav = ob.Navigation(prior, base, duration_s=7200.0, dt_s=10.0, save_dt_s=600.0)
+    nav = ob.Navigation(prior, base, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
     law = laws.DesignedFlips.from_flips(laws.get("1axis-4pos", dwell_s=600.0))
 
     def with_dwell(d):
