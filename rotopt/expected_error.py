@@ -96,18 +96,15 @@ def _bias_lyapunov(p, m, x, d, qd):
     return 0.5 * (xx + xx.T), xb, d**2 * bb + qd[2]
 
 
-# --- one step as a map, and maps composed ------------------------------------------------------
+# --- one step as a map ---------------------------------------------------------------------------
 # A step of the covariance kernel is the tuple ``(M, m, Q_w, gm, rw)``: the sensitivities go
 # ``S <- M S + m``, the white-noise covariance ``P <- M P M^T + Q_w``, and each bias process
 # ``(M, X, d, Q)`` of the augmented transition ``T = [[M, X], [0, diag(d)]]`` goes ``P <- T P T^T +
-# Q`` on the blocks (``gm``, ``rw``: ``(X, d, Q_xx, Q_xb, q_bb)``). Two steps in a row are again
-# such a map, with ``T_ab = T_b T_a`` and ``Q_ab = T_b Q_a T_b^T + Q_b``: where nothing moves (a
-# dwell on a fixed base) every step is the same map, and ``k`` of them are one map composed by
-# repeated squaring, ``log2(k)`` compositions instead of ``k`` steps.
+# Q`` on the blocks (``gm``, ``rw``: ``(X, d, Q_xx, Q_xb, q_bb)``).
 
 
-def _apply(c, step):
-    """The covariance state ``c = (S, P_w, p_gm, p_rw)`` after one step (or composed map)."""
+def _step(c, step):
+    """The covariance state ``c = (S, P_w, p_gm, p_rw)`` after one step."""
     sens, p_white, p_gm, p_rw = c
     mn, mc, qw, gm, rw = step
     p_white = mn @ p_white @ mn.T + qw
@@ -119,61 +116,8 @@ def _apply(c, step):
     )
 
 
-def _compose(a, b):
-    """The map of step ``a`` followed by step ``b``."""
-    mn_a, mc_a, qw_a, *bias_a = a
-    mn_b, mc_b, qw_b, *bias_b = b
-    qw = mn_b @ qw_a @ mn_b.T + qw_b
-    bias = []
-    for (x_a, d_a, *q_a), (x_b, d_b, *q_b) in zip(bias_a, bias_b):
-        q = _bias_lyapunov(tuple(q_a), mn_b, x_b, d_b, tuple(q_b))
-        bias.append((mn_b @ x_a + scale_columns(x_b, d_a), d_b * d_a, *q))
-    return (mn_b @ mn_a, mn_b @ mc_a + mc_b, 0.5 * (qw + qw.T), *bias)
-
-
-def _identity(step):
-    """The map of no step, shaped like ``step``."""
-    mn, mc, qw, *bias = step
-    eye = jnp.eye(mn.shape[-1])
-    bias = [(jnp.zeros_like(x), jnp.ones_like(d), *[jnp.zeros_like(q) for q in qs]) for x, d, *qs in bias]
-    return (eye, jnp.zeros_like(mc), jnp.zeros_like(qw), *bias)
-
-
-def _power(step, k: int):
-    """``k`` (static, >= 1) repetitions of one step as one map, by repeated squaring: a loop over
-    the bits of ``k``, so that the composition is compiled twice, not once per bit."""
-    if k == 1:
-        return step
-    bits = jnp.array([(k >> i) & 1 for i in range(k.bit_length())], dtype=bool)
-
-    def bit(carry, use):
-        out, base = carry
-        out = jax.tree.map(lambda a, b: jnp.where(use, a, b), _compose(out, base), out)
-        return (out, _compose(base, base)), None
-
-    return jax.lax.scan(bit, (_identity(step), step), bits)[0][0]
-
-
-STILL_RTOL = 1e-12
-"""Kinematics that differ by at most this (relative, and absolute about 1) across a block are
-treated as constant: the block is one step repeated. Held angles vary by float rounding only."""
-
-
-def _is_still(kin):
-    """Whether every kinematic quantity at the block's points equals its first value (within
-    :data:`STILL_RTOL`): then every step of the block has the same map."""
-    same = [jnp.all(jnp.abs(a - a[:1]) <= STILL_RTOL * (1.0 + jnp.abs(a[:1]))) for a in jax.tree.leaves(kin)]
-    return jnp.all(jnp.stack(same))
-
-
-STILL_BLOCK_STEPS = 20
-"""Default steps of a covariance block on a fixed base: a block inside a dwell is one map
-composed by squaring, so short blocks leave fewer steps stepped one by one around each flip
-(24 h of ``2axis-16pos``: 0.82 s at 20 steps, 1.0 s at 60, 1.2 s at 15, 1.9 s at 1024)."""
-
-
 @eqx.filter_jit
-def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms, block_steps):
+def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms, block_steps=MAX_BLOCK_STEPS):
     mask = vertical_mask(vertical)
     n = states.N_NAV
     flat_sigma = to_vector(std, DETERMINISTIC)
@@ -206,35 +150,18 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
     def block(carry, k0, n_steps, keep):
         pos, *c = carry
         kin, pos_after = grid_kinematics(motion, law, pos, k0, n_steps, dt)
-        # Blocks hold whole save intervals (``keep``: the last step of each) or part of one.
-        n_keep = len(keep)
-        per = n_steps // n_keep if n_keep else n_steps
+        maps = step_maps(kin)
 
-        def moving(c):
-            maps = step_maps(kin)
+        def interval(c, maps):
+            return jax.lax.scan(lambda c, s: (_step(c, s), None), c, maps)[0]
 
-            def interval(c, maps):
-                return jax.lax.scan(lambda c, s: (_apply(c, s), None), c, maps)[0]
-
-            if not n_keep:
-                return interval(c, maps), None
-            maps = jax.tree.map(lambda a: a.reshape((n_keep, per) + a.shape[1:]), maps)
-            return jax.lax.scan(lambda c, m: (lambda c: (c, _saved_noise(c)))(interval(c, m)), c, maps)
-
-        def still(c):
-            one = jax.tree.map(lambda a: a[0], step_maps(jax.tree.map(lambda a: a[:3], kin)))
-            composed = _power(one, per)
-            if not n_keep:
-                return _apply(c, composed), None
-            return jax.lax.scan(lambda c, _: (lambda c: (c, _saved_noise(c)))(_apply(c, composed)), c, None,
-                                length=n_keep)  # fmt: skip
-
-        if motion.moves:  # a moving vehicle: no two steps alike
-            c, saved = moving(tuple(c))
-        else:
-            c, saved = jax.lax.cond(_is_still(kin), still, moving, tuple(c))
-        kept = None if not n_keep else (pos_after[jnp.array(keep, dtype=int)],) + saved
-        return (pos_after[-1], *c), kept
+        # Blocks hold whole save intervals (``keep``: the last step of each) or part of one; the
+        # state is saved at the end of each interval only.
+        if not keep:
+            return (pos_after[-1], *interval(tuple(c), maps)), None
+        maps = jax.tree.map(lambda a: a.reshape((len(keep), n_steps // len(keep)) + a.shape[1:]), maps)
+        c, saved = jax.lax.scan(lambda c, m: (lambda c: (c, _saved_noise(c)))(interval(c, m)), tuple(c), maps)
+        return (pos_after[-1], *c), (pos_after[jnp.array(keep, dtype=int)],) + saved
 
     def _saved_noise(c):
         sens, p_white, p_gm, p_rw = c
@@ -307,7 +234,7 @@ def covariance(
     save_dt_s: float | None = None,
     vertical: Vertical = "held",
     terms: bool = True,
-    block_steps: int | None = None,
+    block_steps: int = MAX_BLOCK_STEPS,
 ) -> CovarianceResult:
     """Expected navigation errors of a sensor grade, by exact linear covariance.
 
@@ -320,19 +247,11 @@ def covariance(
     each bias process on the 9 errors augmented with its 6 biases, so each is its own budget
     term. All these parts are independent and their variances add.
 
-    Each RK4 step is one map of all of these (see :func:`_compose`). On a fixed base
-    (``motion.moves`` false) a block of steps whose kinematics do not change (the IMU dwells)
-    is one step's map composed by repeated squaring; the result is the step-by-step one up to
-    rounding (1e-12), and a 24 h run of a flip law costs the flips and a few compositions per
-    block of a dwell.
-
     One jit-compiled kernel: ``covariance`` runs under ``jax.jit``, ``jax.vmap`` and
     ``jax.grad`` in the law's parameters and the prior (``duration_s``, ``dt_s``,
     ``save_dt_s``, ``vertical`` and ``terms`` are static). ``terms=False`` leaves
     ``term_horizontal_rms_m`` empty, for objectives that want only the total. ``block_steps``:
-    steps whose maps are computed at once (default :data:`STILL_BLOCK_STEPS` on a fixed base,
-    ``MAX_BLOCK_STEPS`` on a moving one; smaller under ``jax.vmap`` over many laws on a moving
-    base). Under ``jax.vmap`` both the dwell and the stepped path of a block are evaluated.
+    as for :func:`rotopt.propagate` (smaller under ``jax.vmap`` over many laws).
     """
     if not isinstance(prior, ImuPrior):
         raise ValueError(
@@ -341,7 +260,5 @@ def covariance(
     check_inputs(law, prior.std, motion)
     n_saves, save_every = time_grid(duration_s, dt_s, save_dt_s)
     vertical_mask(vertical)
-    if block_steps is None:
-        block_steps = MAX_BLOCK_STEPS if motion.moves else STILL_BLOCK_STEPS
     return _covariance(law, prior.std, motion, float(dt_s), n_saves, save_every, vertical, bool(terms),
                        check_block_steps(block_steps))  # fmt: skip

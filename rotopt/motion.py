@@ -8,7 +8,6 @@ integrate it alongside their own states, so a motion never has to solve for it.
 
 import abc
 import math
-from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -25,10 +24,6 @@ class AbstractMotion(eqx.Module):
     lat_rad: eqx.AbstractVar[jnp.ndarray]
     lon_rad: eqx.AbstractVar[jnp.ndarray]
     h_m: eqx.AbstractVar[jnp.ndarray]
-
-    moves: ClassVar[bool] = True
-    """Whether the vehicle's velocity or attitude can change. On a base that does not, the
-    kinematics are constant wherever the gimbals are (a dwell), which the covariance uses."""
 
     @abc.abstractmethod
     def velocity_enu_mps(self, t):
@@ -53,8 +48,6 @@ def _check_position(lat_deg, lon_deg):
 
 class Stationary(AbstractMotion):
     """A fixed base (a moored ship, a test stand) at a site with a constant attitude."""
-
-    moves: ClassVar[bool] = False
 
     lat_rad: jnp.ndarray
     lon_rad: jnp.ndarray
