@@ -226,16 +226,16 @@ def _cached_or_computed(name, config, args, prior, base, duration_s, cache, comp
     return record
 
 
-def _compile_order(names, built) -> list[tuple]:
-    """``(name, wait, sets)`` for every law: the first law of each gimbal count first; it sets
-    the event ``sets`` when done, and the later laws of its gimbal count ``wait`` for it, so that
-    each compiled kernel is compiled once, not by two threads at once."""
+def _compile_order(names, built) -> tuple[list, list]:
+    """``(firsts, rest)``: ``(name, wait, sets)`` jobs, the first law of each gimbal count, which
+    sets the event ``sets`` when done, and the later laws, which ``wait`` for the first of their
+    gimbal count, so that each compiled kernel is compiled once, not by two threads at once."""
     firsts = {}
     for n in names:
         firsts.setdefault(len(built[n].axes), n)
     events = {k: threading.Event() for k in firsts}
-    order = [(n, None, events[k]) for k, n in firsts.items()]
-    return order + [(n, events[len(built[n].axes)], None) for n in names if n not in firsts.values()]
+    rest = [(n, events[len(built[n].axes)], None) for n in names if n not in firsts.values()]
+    return [(n, None, events[k]) for k, n in firsts.items()], rest
 
 
 def _law_job(name, wait, sets, *args):
@@ -315,14 +315,17 @@ def run(args) -> int:
     # the projected sensor errors; the first law of each gimbal count compiles its kernels alone.
     pool = ThreadPoolExecutor(max_workers=args.jobs)
     try:
-        order = _compile_order(names, built)
-        futures = {pool.submit(_law_job, *job, config, args, prior, base, duration_s, cache): job[0]
-                   for job in order[: len({len(law.axes) for law in built.values()})]}  # fmt: skip
+        firsts, rest = _compile_order(names, built)
+
+        def submit(jobs):
+            return {pool.submit(_law_job, *job, config, args, prior, base, duration_s, cache): job[0]
+                    for job in jobs}  # fmt: skip
+
+        futures = submit(firsts)
         floors_job = pool.submit(invariant_floors, [law.axes for law in built.values()], prior, base,
                                  duration_s, args.dt_s)  # fmt: skip
         projected_job = pool.submit(projected_sensor_errors, args.lat_deg)
-        futures.update({pool.submit(_law_job, *job, config, args, prior, base, duration_s, cache): job[0]
-                        for job in order[len(futures):]})  # fmt: skip
+        futures.update(submit(rest))
         with tqdm(total=len(names), desc="laws", unit="law", file=sys.stderr, dynamic_ncols=True) as bar:
             for future in as_completed(futures):
                 done[futures[future]] = future.result()

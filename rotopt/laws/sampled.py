@@ -15,13 +15,12 @@ values. It is differentiable in the sampled states, not in the original law's pa
 through time: design with the law itself.
 """
 
-import math
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from rotopt.integrate import time_grid
 from rotopt.laws.base import AbstractRotationLaw, GimbalState
 
 
@@ -76,11 +75,9 @@ def sample(law: AbstractRotationLaw, *, duration_s: float, dt_s: float) -> Sampl
     (24 h at 1 s: 23.5 MB)."""
     if not isinstance(law, AbstractRotationLaw):
         raise ValueError(f"law: expected a rotation law (rotopt.laws.get(name)), got {type(law).__name__}")
-    for name, value in (("duration_s", duration_s), ("dt_s", dt_s)):
-        if not (math.isfinite(float(value)) and float(value) > 0.0):
-            raise ValueError(f"{name}: must be a finite positive number of seconds, got {value!r}")
+    n_steps, _ = time_grid(duration_s, dt_s)  # the engines' own check of the horizon
     spacing = 0.5 * float(dt_s)
-    n = round(float(duration_s) / spacing) + 1
+    n = 2 * n_steps + 1
     g = _states(law, jnp.arange(n, dtype=float) * spacing)
     return SampledLaw(
         axes=law.axes,
