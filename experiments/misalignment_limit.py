@@ -1,0 +1,207 @@
+"""Why no dual-axis law takes the gyro misalignment term to zero: the gyro triad's rotation.
+
+The six gyro axis angles (``Gxz ... Gzx``, the off-diagonal entries of ``M_g``, eq (6)) split
+into two independent parts of three components each: the skew part ``[u x] = (M - M^T) / 2``,
+a rotation ``u`` of the gyro triad against the accelerometer triad (which defines the sensor
+frame), and the symmetric part ``(M + M^T) / 2``, a non-orthogonality. With a prior of equal
+sigmas ``s`` the two are independent, each component of ``u`` with sigma ``s / sqrt(2)``.
+
+What the skew part does under any law. The gyros measure the gimbal rate ``omega_bs`` with the
+error ``[u x] omega_bs``; in the navigation frame (fixed base, ``C_b^n`` constant) it integrates
+to an attitude error
+
+    int C(t) [u x] omega(t) dt = C(0) u - C(t) u,      C = C_b^n C_s^b,
+
+because ``d(C u)/dt = C (omega x u) = -C [u x] omega``: the integral is exact, the same for every
+path through the orientations. (``C(0) u`` is ``u`` for every library law, which starts at zero
+angles.) A law that cancels the biases keeps the cycle mean of ``C(t)`` at zero, so ``-C(t) u``
+is modulated away like a bias, and what remains is the constant attitude error ``u``, from the
+first turn on: an initial alignment error equal to the triad rotation. The Earth-rate part,
+``C [u x] C^T omega_ie = (C u) x omega_ie``, is modulated the same way. The law ``none`` keeps
+``C(t) = C(0)``: no attitude error, only the constant drift ``u x omega_ie``.
+
+So for every bias-cancelling dual-axis law the skew part's expected error is about that of an
+initial attitude error of sigma ``s / sqrt(2)`` per axis, with no rotation (the modulated
+remainder moves it by a few metres): at navigation grade, 58 deg N, 24 h, about 82 m, nearly
+all from the two tilts (their Schuler oscillation; the azimuth part under 1 m). The script
+measures both parts with :func:`rotopt.propagate` (forward, 1 s steps), the initial-attitude
+equivalent, each law's excess over the law-invariant floor, and what that leaves of the
+``2axis-designed-nav`` target (a third of ``2axis-5min``'s excess).
+
+This is not a strict floor: ``none`` has almost no skew term, and a law could correlate its
+modulated remainder against the constant part. To cancel a tilt of ``u`` over a Schuler period
+the law would have to keep the cycle mean of ``C`` away from zero, and the gyro biases (sigma
+0.003 deg/h, against the 3 arcsec of ``u``) would then drift without bound.
+
+Run: ``python experiments/misalignment_limit.py [--hours 24] [--laws a,b] [--out DIR]``; writes
+``misalignment_limit.json`` and prints a table.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+import rotopt
+from rotopt import laws
+from rotopt.files import write_json
+from rotopt.imu import ImuErrors, gyro_matrix
+from rotopt.motion import Stationary
+from rotopt.units import ARCSEC
+
+LAWS = ("none", "2axis-16pos", "2axis-8pos", "2axis-5min", "2axis-continuous", "2axis-calib",
+        "2axis-designed-nav", "2axis-designed-ship")  # fmt: skip
+SAVE_DT_S = 600.0
+
+
+def part_bases() -> dict[str, np.ndarray]:
+    """Orthonormal bases ``(3, 6)`` of the gyro axis angles whose ``M_g`` is skew (``"skew"``)
+    and symmetric (``"symmetric"``); together they span all six angles."""
+
+    def matrix(g):
+        return np.asarray(gyro_matrix(ImuErrors(gyro_axis_rad=jnp.asarray(g))))
+
+    a = np.stack([matrix(e).ravel() for e in np.eye(6)], axis=1)  # (9, 6): angles -> M_g
+    sym = np.stack([(matrix(e) + matrix(e).T).ravel() for e in np.eye(6)], axis=1)
+    _, s, vt = np.linalg.svd(sym)
+    skew = vt[np.sum(s > 1e-12) :]  # the angles whose M_g has no symmetric part
+    assert skew.shape == (3, 6) and np.linalg.matrix_rank(a) == 6
+    symmetric = np.linalg.svd(np.eye(6) - skew.T @ skew)[2][:3]
+    return {"skew": skew, "symmetric": symmetric}
+
+
+def triad_rotation(direction) -> np.ndarray:
+    """The rotation vector ``u`` of the skew part ``[u x]`` of ``M_g`` for gyro axis angles ``direction``."""
+    m = np.asarray(gyro_matrix(ImuErrors(gyro_axis_rad=jnp.asarray(direction))))
+    k = (m - m.T) / 2.0
+    return np.array([k[2, 1], k[0, 2], k[1, 0]])
+
+
+def _sigma(prior) -> float:
+    s = np.asarray(prior.std.gyro_axis_rad)
+    if not np.allclose(s, s[0], rtol=1e-12, atol=0.0):
+        got = np.round(s / ARCSEC, 3)
+        raise ValueError(f"prior: the split needs equal gyro axis sigmas, got {got} arcsec")
+    return float(s[0])
+
+
+def _statistics(per_direction: np.ndarray) -> dict:
+    """Final and RMS-over-horizon of the RSS over independent directions ``(k, N)``, m."""
+    h = np.sqrt(np.sum(per_direction**2, axis=0))
+    return {"final_m": float(h[-1]), "rms_m": float(np.sqrt(np.mean(h**2)))}
+
+
+def split(law, prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
+    """Expected horizontal error of the skew and symmetric parts of the gyro axis angles, m
+    (``{"skew": {...}, "symmetric": {...}}``, each with ``final_m``, ``rms_m``, and
+    ``components_final_m``, one per basis direction of :func:`part_bases`)."""
+    sigma, out = _sigma(prior), {}
+    for part, basis in part_bases().items():
+        runs = [
+            rotopt.propagate(law, ImuErrors(gyro_axis_rad=jnp.asarray(sigma * b)), motion,
+                             duration_s=duration_s, dt_s=dt_s, save_dt_s=SAVE_DT_S).horizontal_error_m
+            for b in basis
+        ]  # fmt: skip
+        h = np.stack([np.asarray(r) for r in runs])
+        out[part] = {**_statistics(h), "components_final_m": h[:, -1].tolist()}
+    return out
+
+
+def attitude_equivalent(prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
+    """Expected horizontal error, m, of an initial attitude error distributed like the triad
+    rotation ``u`` (no rotation, no sensor error): per nav axis, and in total."""
+    sigma = _sigma(prior)
+    cov = sum(np.outer(u, u) for u in map(triad_rotation, part_bases()["skew"] * sigma))
+    w, v = np.linalg.eigh(cov)
+    runs = []
+    for k in range(3):
+        x0 = np.zeros(9)
+        x0[:3] = np.sqrt(max(w[k], 0.0)) * v[:, k]
+        r = rotopt.propagate(laws.get("none"), ImuErrors(), motion, duration_s=duration_s, dt_s=dt_s,
+                             save_dt_s=SAVE_DT_S, initial_error=jnp.asarray(x0))  # fmt: skip
+        runs.append(np.asarray(r.horizontal_error_m))
+    h = np.stack(runs)
+    return {**_statistics(h), "u_sigma_arcsec": (np.sqrt(np.diag(cov)) / ARCSEC).tolist()}
+
+
+def excess(law, prior, motion, floor_final_m: float, *, duration_s: float) -> dict:
+    """The law's final expected error (every term, 1 s steps), its excess over the floor and its
+    gyro axis term, m."""
+    r = rotopt.covariance(law, prior, motion, duration_s=duration_s, dt_s=1.0, save_dt_s=SAVE_DT_S)
+    final = float(r.horizontal_rms_m[-1])
+    return {
+        "final_m": final,
+        "excess_final_m": float(rotopt.excess_m(final, floor_final_m)),
+        "gyro_axis_final_m": float(r.term_horizontal_rms_m["gyro_axis_rad"][-1]),
+    }
+
+
+def run(names=LAWS, *, hours: float = 24.0, lat_deg: float = 58.0) -> dict:
+    prior, motion, duration_s = rotopt.imu.grade("navigation"), Stationary(lat_deg=lat_deg), hours * 3600.0
+    floor = rotopt.invariant_floor(prior, motion, gimbal_axes=("x", "z"), duration_s=duration_s, dt_s=1.0,
+                                   save_dt_s=SAVE_DT_S)  # fmt: skip
+    floor_final = float(floor.horizontal_rms_m[-1])
+    equivalent = attitude_equivalent(prior, motion, duration_s=duration_s)
+    rows = []
+    for name in names:
+        law = laws.get(name)
+        law = laws.sample(law, duration_s=duration_s, dt_s=1.0) if law.axes else law
+        rows.append({"law": name, **split(law, prior, motion, duration_s=duration_s),
+                     **excess(law, prior, motion, floor_final, duration_s=duration_s)})  # fmt: skip
+    record = {
+        "conditions": dict(grade="navigation", lat_deg=lat_deg, hours=hours, dt_s=1.0, motion="fixed"),
+        "floor_final_m": floor_final,
+        "attitude_equivalent": equivalent,
+        "laws": rows,
+    }
+    five = next((r for r in rows if r["law"] == "2axis-5min"), None)
+    if five is not None:
+        target = five["excess_final_m"] / 3.0
+        left = float(np.sqrt(max(target**2 - equivalent["final_m"] ** 2, 0.0)))
+        record["target"] = {"excess_final_m": target, "left_for_every_other_part_m": left}
+    return record
+
+
+def format_table(record: dict) -> str:
+    eq = record["attitude_equivalent"]
+    lines = [
+        "| law | excess at the end, m | gyro axis term, m | skew part (triad rotation), m "
+        "| symmetric part, m |",
+        "|---|--:|--:|--:|--:|",
+    ]
+    for r in record["laws"]:
+        lines.append(f"| {r['law']} | {r['excess_final_m']:.1f} | {r['gyro_axis_final_m']:.1f} | "
+                     f"{r['skew']['final_m']:.1f} | {r['symmetric']['final_m']:.1f} |")  # fmt: skip
+    lines.append(f"\nInitial attitude error like the triad rotation, no rotation: {eq['final_m']:.1f} m "
+                 f"at the end, {eq['rms_m']:.1f} m RMS over the horizon.")  # fmt: skip
+    if "target" in record:
+        t = record["target"]
+        lines.append(f"Target (a third of 2axis-5min's excess): {t['excess_final_m']:.1f} m; with the "
+                     f"triad rotation's {eq['final_m']:.1f} m in it, "
+                     f"{t['left_for_every_other_part_m']:.1f} m is left for every other part.")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--hours", type=float, default=24.0, help="horizon, h (default 24)")
+    p.add_argument("--laws", default=",".join(LAWS), help="comma-separated library law names")
+    p.add_argument("--out", type=Path, default=Path("rotopt-out") / "misalignment_limit",
+                   help="output folder")  # fmt: skip
+    args = p.parse_args(argv)
+    names = [n for n in args.laws.split(",") if n]
+    unknown = [n for n in names if n not in laws.names()]
+    if unknown or args.hours <= 0.0:
+        print(f"misalignment_limit: error: --laws: unknown {unknown}" if unknown else
+              "misalignment_limit: error: --hours must be positive", file=sys.stderr)  # fmt: skip
+        raise SystemExit(2)
+    record = run(names, hours=args.hours)
+    write_json(args.out / "misalignment_limit.json", record)
+    print(format_table(record))
+    return record
+
+
+if __name__ == "__main__":
+    main()
