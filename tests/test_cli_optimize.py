@@ -112,3 +112,17 @@ def test_both_objectives_draw_the_pareto_front(tmp_path):
         assert design["compared"][name]["nav"]["excess_final_m"] >= 0.0
     for name in ("pareto_front.png", "sigma_k.png", "position_error.png"):
         assert (out / name).stat().st_size > 0
+
+
+def test_each_objective_has_its_start_and_the_file_overrides_it(tmp_path):
+    import argparse
+
+    def start(objective, config=None):
+        args = argparse.Namespace(objective=objective, config=config, steps=None, starts=None, seed=None,
+                                  hours=None)  # fmt: skip
+        return cli_optimize.load_config(args)["law"]["start"]
+
+    assert [start(o) for o in ("nav", "calib", "both")] == ["2axis-16pos", "2axis-16pos", "2axis-calib"]
+    path = tmp_path / "design.toml"
+    path.write_text("[law]\nstart = '2axis-8pos'\n")
+    assert start("both", path) == "2axis-8pos"

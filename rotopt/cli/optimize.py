@@ -31,7 +31,8 @@ Outputs:
 
 The configuration (TOML, every key optional; see :data:`DEFAULTS` and ``docs/design.md``)::
 
-    [law]     start = "2axis-16pos"; fields = ["raw_angles", "raw_dwell", "raw_rate", "raw_ramp"]
+    [law]     start = "2axis-16pos" (nav, calib) | "2axis-calib" (both);
+              fields = ["raw_angles", "raw_dwell", "raw_rate", "raw_ramp"]
     [limits]  max_rate_dps = 10.0; max_accel_dps2 = 10.0; min_dwell_s = 10.0
     [prior]   grade = "navigation"
     [motion]  lat_deg = 58.0                      (fixed base)
@@ -80,7 +81,14 @@ DEFAULTS = {
                "penalty_weight": 1000.0, "checkpoint_every": 5, "calib_weight": 0.5},
     "report": {"compare": ["none", "2axis-5min", "2axis-16pos"], "command_dt_s": 0.1},
 }  # fmt: skip
-"""Every configuration key and its default (the TOML file overrides any of them)."""
+"""Every configuration key and its default (the TOML file overrides any of them); ``[law] start``
+is the objective's, :data:`STARTS`."""
+STARTS = {"nav": "2axis-16pos", "calib": "2axis-16pos", "both": "2axis-calib"}
+"""The default ``[law] start`` of each objective. ``both`` starts from a law that calibrates
+every coefficient, ``2axis-calib``: from ``2axis-16pos``, which never calibrates the x and y
+gyro biases, the weighted sum scaled by the start's values is a poor guide (its defaults gave a
+final excess of 831.5 m, not all good in 16 h; from ``2axis-calib``, 487.8 m and all good in
+8.67 h)."""
 CALIB_BASELINES = ("2axis-16pos", "2axis-calib")
 NAV_CRITERIA = ("response", "covariance", "cycle")
 """``[nav] criterion``: what the search minimizes (the report always uses the covariance):
@@ -131,6 +139,7 @@ def _merge(base: dict, extra: dict, where: str) -> dict:
 def load_config(args) -> dict:
     """The defaults, then the TOML file, then the command-line overrides; checked."""
     cfg = copy.deepcopy(DEFAULTS)
+    cfg["law"]["start"] = STARTS[args.objective]
     if args.config is not None:
         where = f"--config {args.config}"
         try:
