@@ -8,6 +8,7 @@ integrate it alongside their own states, so a motion never has to solve for it.
 
 import abc
 import math
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -24,6 +25,9 @@ class AbstractMotion(eqx.Module):
     lat_rad: eqx.AbstractVar[jnp.ndarray]
     lon_rad: eqx.AbstractVar[jnp.ndarray]
     h_m: eqx.AbstractVar[jnp.ndarray]
+    fixed_base: ClassVar[bool] = False
+    """True where position, velocity and specific force in ENU never change (a fixed base): the
+    error model's system matrix is then the same at every time, which the engines use."""
 
     @abc.abstractmethod
     def velocity_enu_mps(self, t):
@@ -48,6 +52,8 @@ def _check_position(lat_deg, lon_deg):
 
 class Stationary(AbstractMotion):
     """A fixed base (a moored ship, a test stand) at a site with a constant attitude."""
+
+    fixed_base: ClassVar[bool] = True
 
     lat_rad: jnp.ndarray
     lon_rad: jnp.ndarray

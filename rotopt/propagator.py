@@ -4,6 +4,9 @@ The error model (conventions, system matrix, forcing) is :mod:`rotopt.error_dyna
 Integration is classic RK4 with fixed step ``dt_s``, computed as one affine map per step
 (:func:`rotopt.integrate.rk4_affine`) from the kinematics of a whole block of steps evaluated
 at once (:func:`rotopt.kinematics.grid_kinematics`); only the 9-state recursion is sequential.
+On a fixed base (``motion.fixed_base``) the system matrix is the same at every time, so the
+transition is computed once and only the forcing varies
+(:func:`rotopt.integrate.rk4_affine_constant`).
 Everything is jit-compiled and differentiable (grad, jacfwd, vmap) in the law's parameters and
 the error coefficients.
 """
@@ -15,7 +18,14 @@ import jax.numpy as jnp
 from rotopt import states
 from rotopt.error_dynamics import error_matrix, noise_input_matrix, position_error_enu_m, sensor_forcing
 from rotopt.imu import ImuErrors
-from rotopt.integrate import MAX_BLOCK_STEPS, check_block_steps, rk4_affine, scan_grid, time_grid
+from rotopt.integrate import (
+    MAX_BLOCK_STEPS,
+    check_block_steps,
+    rk4_affine,
+    rk4_affine_constant,
+    scan_grid,
+    time_grid,
+)
 from rotopt.kinematics import grid_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.motion import AbstractMotion
@@ -94,17 +104,23 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical, 
                 return state, held
 
             biases, held = jax.lax.scan(sample, biases, k0 + jnp.arange(n))
-        f = stages(jax.vmap(error_matrix)(kin)) * mask[None, None, :, None]
         u = stages(forcing(errors, kin)) * mask[None, None, :]
         if key is not None:  # the noise sample is held over its step, end point included
             u = u + (stages(noise_input(kin, mask)) @ held[:, None, :, None])[..., 0]
-        m_mat, m_vec = rk4_affine(f, u[..., None], dt)
+        if motion.fixed_base:  # F is the same at every point: one transition for every step
+            f = error_matrix(jax.tree.map(lambda a: a[0], kin)) * mask[:, None]
+            m_mat, m_vec = rk4_affine_constant(f, u, dt)
+            maps, apply = m_vec, lambda x, m: m_mat @ x + m
+        else:
+            f = stages(jax.vmap(error_matrix)(kin)) * mask[None, None, :, None]
+            maps = rk4_affine(f, u[..., None], dt)
+            apply = lambda x, m: m[0] @ x + m[1][:, 0]  # noqa: E731
 
-        def step(x, maps):
-            x = maps[0] @ x + maps[1][:, 0]
+        def step(x, m):
+            x = apply(x, m)
             return x, x
 
-        x, xs = jax.lax.scan(step, x, (m_mat, m_vec))
+        x, xs = jax.lax.scan(step, x, maps)
         idx = jnp.array(keep, dtype=int)
         return (pos_after[-1], x, biases), (pos_after[idx], xs[idx])
 

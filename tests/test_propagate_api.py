@@ -392,3 +392,35 @@ def test_bad_objects_name_the_argument():
         rotopt.covariance(laws.get("none"), ERRORS, M, duration_s=60.0)
     with pytest.raises(ValueError, match="gyro_bias_rps"):
         rotopt.ImuErrors(gyro_bias_rps=[1.0, float("inf"), 0.0])
+
+
+class _TimeVaryingStationary(motion.Stationary):
+    """A fixed base the engines must treat as moving: every point's own system matrix."""
+
+    fixed_base = False
+
+
+def test_the_fixed_base_path_gives_the_general_path_numbers():
+    """On a fixed base propagate computes one transition for every step; the general path
+    evaluates F at every stage point. With noise (held samples) and a gimbal law, 1 h at 0.5 s."""
+    moving = _TimeVaryingStationary(lat_deg=58.0)
+    assert M.fixed_base and not moving.fixed_base
+    kw = dict(duration_s=3600.0, dt_s=0.5, save_dt_s=60.0, key=jax.random.key(3))
+    fixed = rotopt.propagate(laws.get("2axis-16pos"), ERRORS, M, **kw)
+    general = rotopt.propagate(laws.get("2axis-16pos"), ERRORS, moving, **kw)
+    assert float(jnp.max(jnp.abs(general.horizontal_error_m))) > 1.0
+    scale = np.max(np.abs(np.asarray(general.state)), axis=0)  # per state, its own units
+    scale[scale == 0.0] = 1.0  # the height error, held
+    np.testing.assert_allclose(np.asarray(fixed.state) / scale, np.asarray(general.state) / scale, atol=1e-11)
+    np.testing.assert_allclose(fixed.horizontal_error_m, general.horizontal_error_m, rtol=1e-11, atol=1e-9)
+
+
+def test_rk4_affine_constant_is_rk4_affine_of_a_constant_system():
+    from rotopt.integrate import rk4_affine, rk4_affine_constant
+
+    rng = np.random.default_rng(0)
+    f, u = jnp.asarray(rng.normal(size=(9, 9))), jnp.asarray(rng.normal(size=(5, 3, 9)))
+    m, v = rk4_affine(jnp.broadcast_to(f, (5, 3, 9, 9)), u[..., None], 0.1)
+    mc, vc = rk4_affine_constant(f, u, 0.1)
+    np.testing.assert_allclose(mc, m[0], rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(vc, v[..., 0], rtol=1e-13, atol=1e-15)
