@@ -184,6 +184,11 @@ def format_table(record: dict) -> str:
     return "\n".join(lines)
 
 
+def _whole_saves(hours: float) -> bool:
+    saves = hours * 3600.0 / SAVE_DT_S
+    return saves >= 1.0 and abs(saves - round(saves)) < 1e-9 * saves
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--hours", type=float, default=24.0, help="horizon, h (default 24)")
@@ -193,9 +198,10 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     names = [n for n in args.laws.split(",") if n]
     unknown = [n for n in names if n not in laws.names()]
-    if unknown or args.hours <= 0.0:
-        print(f"misalignment_limit: error: --laws: unknown {unknown}" if unknown else
-              "misalignment_limit: error: --hours must be positive", file=sys.stderr)  # fmt: skip
+    if unknown or not _whole_saves(args.hours):
+        why = (f"--laws: unknown {unknown}" if unknown
+               else f"--hours: a positive whole number of {SAVE_DT_S:g} s, got {args.hours:g} h")  # fmt: skip
+        print(f"misalignment_limit: error: {why}", file=sys.stderr)
         raise SystemExit(2)
     record = run(names, hours=args.hours)
     write_json(args.out / "misalignment_limit.json", record)

@@ -106,6 +106,11 @@ def _numbers(text: str, what: str) -> list[float]:
     return values
 
 
+def _whole_saves(hours: float) -> bool:
+    saves = hours * 3600.0 / SAVE_DT_S
+    return saves >= 1.0 and abs(saves - round(saves)) < 1e-9 * saves
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--law", default="2axis-designed-ship", help="library flip law (default: the ship design)")
@@ -115,9 +120,10 @@ def main(argv=None) -> dict:
     p.add_argument("--out", type=Path, default=Path("rotopt-out") / "ship_delay", help="output folder")
     args = p.parse_args(argv)
     rates, scales = _numbers(args.rates_dps, "--rates-dps"), _numbers(args.dwell_scales, "--dwell-scales")
-    if args.law not in laws.names() or not args.hours > 0.0:
-        print(f"ship_delay: error: --law: unknown {args.law!r}" if args.law not in laws.names()
-              else "ship_delay: error: --hours must be positive", file=sys.stderr)  # fmt: skip
+    if args.law not in laws.names() or not _whole_saves(args.hours):
+        why = (f"--law: unknown {args.law!r}" if args.law not in laws.names()
+               else f"--hours: a positive whole number of {SAVE_DT_S:g} s, got {args.hours:g} h")  # fmt: skip
+        print(f"ship_delay: error: {why}", file=sys.stderr)
         raise SystemExit(2)
     record = run(args.law, rates, scales, hours=args.hours)
     write_json(args.out / "ship_delay.json", record)

@@ -35,7 +35,7 @@ def test_the_parts_split_the_six_angles_into_a_rotation_and_a_non_orthogonality(
 
 @pytest.fixture(scope="module")
 def record():
-    return ml.run(("none", "2axis-16pos", "2axis-designed-nav"), hours=3.0)
+    return ml.run(("none", "2axis-16pos", "2axis-designed-nav"), hours=2.0)
 
 
 def test_the_parts_add_up_to_the_covariance_term(record):
@@ -66,3 +66,10 @@ def test_bad_arguments_exit_2(capsys):
         ml.main(["--laws", "no-such-law"])
     assert e.value.code == 2
     assert "no-such-law" in capsys.readouterr().err
+
+
+def test_a_horizon_off_the_saving_grid_exits_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        ml.main(["--hours", "0.2"])
+    assert e.value.code == 2
+    assert "--hours" in capsys.readouterr().err
