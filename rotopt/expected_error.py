@@ -9,6 +9,7 @@ processes. The error model is :mod:`rotopt.error_dynamics`.
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from rotopt import noise, states
 from rotopt.coefficients import DETERMINISTIC, size
@@ -104,20 +105,29 @@ def _bias_lyapunov(p, m, x, d, qd):
 
 
 def _step(c, step):
-    """The covariance state ``c = (S, P_w, p_gm, p_rw)`` after one step."""
-    sens, p_white, p_gm, p_rw = c
-    mn, mc, qw, gm, rw = step
+    """The covariance state ``c = (S, P_w, p_gm[, p_rw])`` after one step (the rate random walk
+    channel only where the prior has one)."""
+    sens, p_white, *p_bias = c
+    mn, mc, qw, *bias = step
     p_white = mn @ p_white @ mn.T + qw
     return (
         mn @ sens + mc,
         0.5 * (p_white + p_white.T),
-        _bias_lyapunov(p_gm, mn, gm[0], gm[1], gm[2:]),
-        _bias_lyapunov(p_rw, mn, rw[0], rw[1], rw[2:]),
+        *(_bias_lyapunov(p, mn, b[0], b[1], b[2:]) for p, b in zip(p_bias, bias, strict=True)),
     )
 
 
+def _known_zero(x) -> bool:
+    """True if ``x`` is a concrete array of zeros (False for a traced one: it may be anything)."""
+    try:
+        return not np.any(np.asarray(x))
+    except jax.errors.TracerArrayConversionError:
+        return False
+
+
 @eqx.filter_jit
-def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms, block_steps=MAX_BLOCK_STEPS):
+def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms, block_steps=MAX_BLOCK_STEPS,
+                with_rrw=True):
     mask = vertical_mask(vertical)
     n = states.N_NAV
     flat_sigma = to_vector(std, DETERMINISTIC)
@@ -141,7 +151,7 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
         m_nav, m_coef = rk4_affine(f, b_coef, dt)
         qd_white = rk4_lyapunov_forcing(f, scale_columns(b, white**2) @ jnp.swapaxes(b, -1, -2), dt)
         bias = []
-        for decay, q in ((decay_gm, q_gm), (decay_rw, q_rw)):
+        for decay, q in ((decay_gm, q_gm), (decay_rw, q_rw))[: 2 if with_rrw else 1]:
             x, d = _bias_transition(f, b, decay, dt)
             *qd, bb = rk4_lyapunov_forcing_blocks(f, b, decay, q, dt)  # d, bb: the same every step
             bias.append((x, jnp.broadcast_to(d, (n_steps, 6)), *qd, jnp.broadcast_to(bb, (n_steps, 6))))
@@ -164,8 +174,8 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
         return (pos_after[-1], *c), (pos_after[jnp.array(keep, dtype=int)],) + saved
 
     def _saved_noise(c):
-        sens, p_white, p_gm, p_rw = c
-        covs = (p_white, p_gm[0], p_rw[0])
+        sens, p_white, p_gm, *p_rw = c
+        covs = (p_white, p_gm[0], p_rw[0][0] if with_rrw else jnp.zeros((n, n)))
         var = jnp.stack([jnp.diagonal(p) for p in covs])
         pos_cov = jnp.stack([p[states.POS, states.POS] for p in covs])
         return sens, var, pos_cov
@@ -173,7 +183,8 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
     # The Gauss-Markov biases start stationary: their initial covariance is their steady state.
     zero_nav, zero_xb = jnp.zeros((n, n)), jnp.zeros((n, 6))
     p_gm0, p_rw0 = (zero_nav, zero_xb, sigma**2), (zero_nav, zero_xb, jnp.zeros(6))
-    carry0 = (motion.initial_position, jnp.zeros((n, flat_sigma.size)), zero_nav, p_gm0, p_rw0)
+    bias0 = (p_gm0, p_rw0) if with_rrw else (p_gm0,)
+    carry0 = (motion.initial_position, jnp.zeros((n, flat_sigma.size)), zero_nav, *bias0)
     (pos, sens, noise_var, noise_pos_cov), _ = scan_grid(
         block, carry0, n_saves, save_every, lambda c: (c[0],) + _saved_noise(c[1:]), block_steps
     )
@@ -260,5 +271,7 @@ def covariance(
     check_inputs(law, prior.std, motion)
     n_saves, save_every = time_grid(duration_s, dt_s, save_dt_s)
     vertical_mask(vertical)
+    # A prior without rate random walk (every built-in grade) skips its channel: its variance is
+    # zero from the start and stays zero, and the channel is a third of the kernel's arithmetic.
     return _covariance(law, prior.std, motion, float(dt_s), n_saves, save_every, vertical, bool(terms),
-                       check_block_steps(block_steps))  # fmt: skip
+                       check_block_steps(block_steps), not _known_zero(prior.std.noise.rrw))  # fmt: skip

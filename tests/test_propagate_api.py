@@ -424,3 +424,14 @@ def test_rk4_affine_constant_is_rk4_affine_of_a_constant_system():
     mc, vc = rk4_affine_constant(f, u, 0.1)
     np.testing.assert_allclose(mc, m[0], rtol=1e-14, atol=1e-15)
     np.testing.assert_allclose(vc, v[..., 0], rtol=1e-13, atol=1e-15)
+
+
+def test_a_prior_without_rate_random_walk_skips_its_channel_with_the_same_numbers():
+    prior = rotopt.imu.grade("navigation")
+    assert not np.any(np.asarray(prior.std.noise.rrw))  # the built-in grade has none
+    args = (laws.get("2axis-8pos", dwell_s=60.0), prior.std, M, 2.0, 4, 150, "held", True)
+    full, skipped = _covariance(*args, with_rrw=True), _covariance(*args, with_rrw=False)
+    np.testing.assert_array_equal(skipped.horizontal_rms_m, full.horizontal_rms_m)
+    for term, series in full.term_horizontal_rms_m.items():
+        np.testing.assert_array_equal(skipped.term_horizontal_rms_m[term], series)
+    assert float(full.term_horizontal_rms_m["bias_instability"][-1]) > 0.0
