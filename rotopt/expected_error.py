@@ -118,7 +118,8 @@ def _step(c, step):
 
 
 def _known_zero(x) -> bool:
-    """True if ``x`` is a concrete array of zeros (False for a traced one: it may be anything)."""
+    """True if ``x`` is a concrete array of zeros (False for a traced one: it may be anything).
+    :class:`rotopt.objectives.Navigation` decides with it while its prior is concrete."""
     try:
         return not np.any(np.asarray(x))
     except jax.errors.TracerArrayConversionError:
@@ -246,6 +247,7 @@ def covariance(
     vertical: Vertical = "held",
     terms: bool = True,
     block_steps: int = MAX_BLOCK_STEPS,
+    rate_random_walk: bool | None = None,
 ) -> CovarianceResult:
     """Expected navigation errors of a sensor grade, by exact linear covariance.
 
@@ -263,6 +265,11 @@ def covariance(
     ``save_dt_s``, ``vertical`` and ``terms`` are static). ``terms=False`` leaves
     ``term_horizontal_rms_m`` empty, for objectives that want only the total. ``block_steps``:
     as for :func:`rotopt.propagate` (smaller under ``jax.vmap`` over many laws).
+    ``rate_random_walk`` (static): whether the rate random walk channel runs. A prior without
+    one (every built-in grade) has a zero variance there from start to end, and skipping the
+    channel saves a third of the kernel; ``None`` skips it where the prior's values are known
+    to be zero (a concrete prior) and runs it otherwise (a traced one). ``False`` with a known
+    non-zero rate random walk is an error.
     """
     if not isinstance(prior, ImuPrior):
         raise ValueError(
@@ -271,7 +278,10 @@ def covariance(
     check_inputs(law, prior.std, motion)
     n_saves, save_every = time_grid(duration_s, dt_s, save_dt_s)
     vertical_mask(vertical)
-    # A prior without rate random walk (every built-in grade) skips its channel: its variance is
-    # zero from the start and stays zero, and the channel is a third of the kernel's arithmetic.
+    known_zero = _known_zero(prior.std.noise.rrw)
+    if rate_random_walk is None:
+        rate_random_walk = not known_zero
+    elif not rate_random_walk and not known_zero and not isinstance(prior.std.noise.rrw, jax.core.Tracer):
+        raise ValueError("rate_random_walk: False, but the prior has a non-zero rate random walk")
     return _covariance(law, prior.std, motion, float(dt_s), n_saves, save_every, vertical, bool(terms),
-                       check_block_steps(block_steps), not _known_zero(prior.std.noise.rrw))  # fmt: skip
+                       check_block_steps(block_steps), bool(rate_random_walk))  # fmt: skip

@@ -33,7 +33,7 @@ import numpy as np
 from rotopt import states
 from rotopt.coefficients import DETERMINISTIC
 from rotopt.error_dynamics import error_matrix, forcing_matrix
-from rotopt.expected_error import covariance
+from rotopt.expected_error import _known_zero, covariance
 from rotopt.floor import excess_m, invariant_floor
 from rotopt.imu import ImuPrior, to_vector
 from rotopt.integrate import time_grid
@@ -97,6 +97,8 @@ class Navigation(eqx.Module):
         quantile: probability of ``statistic="quantile"``, in (0, 1); static.
         floor_m: ``(2,)`` the law-invariant floor's ``(rms, final)``, m, or ``None``
             (set by :meth:`with_floor`); used by :meth:`values` only.
+        rate_random_walk: :func:`rotopt.covariance`'s ``rate_random_walk``; static. By default
+            decided from the prior at construction (``False`` for a prior without one).
     """
 
     prior: ImuPrior
@@ -108,6 +110,13 @@ class Navigation(eqx.Module):
     statistic: str = eqx.field(static=True, default="rms")
     quantile: float = eqx.field(static=True, default=0.95)
     floor_m: jax.Array | None = None
+    rate_random_walk: bool | None = eqx.field(static=True, default=None)
+
+    def __post_init__(self):
+        # decided while the prior is concrete, so a jit-compiled objective skips a channel
+        # the prior does not have (rotopt.covariance's rate_random_walk)
+        if self.rate_random_walk is None and isinstance(self.prior, ImuPrior):
+            self.rate_random_walk = not _known_zero(self.prior.std.noise.rrw)
 
     def __check_init__(self):
         _check_common(self.prior, self.motion)
@@ -122,7 +131,8 @@ class Navigation(eqx.Module):
 
     def _result(self, law):
         return covariance(law, self.prior, self.motion, duration_s=self.duration_s, dt_s=self.dt_s,
-                          save_dt_s=self.save_dt_s, vertical=self.vertical, terms=False)  # fmt: skip
+                          save_dt_s=self.save_dt_s, vertical=self.vertical, terms=False,
+                          rate_random_walk=self.rate_random_walk)  # fmt: skip
 
     def series_m(self, law):
         """``(t_s, horizontal_rms_m)``: the saved times and the RMS horizontal error, m."""

@@ -175,3 +175,18 @@ def test_weighted_and_expectation():
         ob.Weighted((a,), weights=(-1.0,))
     with pytest.raises(ValueError, match="statistic"):
         ob.Navigation(PRIOR, BASE, duration_s=600.0, dt_s=10.0, statistic="p95")
+
+
+def test_navigation_skips_the_rate_random_walk_channel_only_where_the_prior_has_none():
+    kw = dict(duration_s=1200.0, dt_s=2.0, save_dt_s=600.0)
+    nav = rotopt.imu.grade("navigation")
+    with_rrw = rotopt.ImuPrior(name="rrw", std=rotopt.ImuErrors.from_datasheet(
+        gyro_bias_dph=0.01, gyro_rrw_dph_per_sqrth=0.01, accel_rrw_ug_per_sqrth=5.0))  # fmt: skip
+    assert ob.Navigation(nav, BASE, **kw).rate_random_walk is False
+    assert ob.Navigation(with_rrw, BASE, **kw).rate_random_walk is True
+    law = laws.get("2axis-8pos", dwell_s=60.0)
+    skipped = eqx.filter_jit(ob.Navigation(nav, BASE, **kw))(law)
+    full = eqx.filter_jit(ob.Navigation(nav, BASE, rate_random_walk=True, **kw))(law)
+    assert float(skipped) == float(full)
+    with pytest.raises(ValueError, match="rate_random_walk"):
+        rotopt.covariance(law, with_rrw, BASE, rate_random_walk=False, **kw)
