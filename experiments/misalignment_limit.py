@@ -48,6 +48,7 @@ import rotopt
 from rotopt import laws
 from rotopt.files import write_json
 from rotopt.imu import ImuErrors, gyro_matrix
+from rotopt.integrate import time_grid
 from rotopt.motion import Stationary
 from rotopt.units import ARCSEC
 
@@ -184,11 +185,6 @@ def format_table(record: dict) -> str:
     return "\n".join(lines)
 
 
-def _whole_saves(hours: float) -> bool:
-    saves = hours * 3600.0 / SAVE_DT_S
-    return saves >= 1.0 and abs(saves - round(saves)) < 1e-9 * saves
-
-
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--hours", type=float, default=24.0, help="horizon, h (default 24)")
@@ -198,9 +194,12 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     names = [n for n in args.laws.split(",") if n]
     unknown = [n for n in names if n not in laws.names()]
-    if unknown or not _whole_saves(args.hours):
-        why = (f"--laws: unknown {unknown}" if unknown
-               else f"--hours: a positive whole number of {SAVE_DT_S:g} s, got {args.hours:g} h")  # fmt: skip
+    why = f"--laws: unknown {unknown}" if unknown else None
+    try:
+        time_grid(args.hours * 3600.0, 1.0, SAVE_DT_S)  # the engines' own check of the horizon
+    except ValueError as err:
+        why = why or f"--hours {args.hours:g}: {err}"
+    if why:
         print(f"misalignment_limit: error: {why}", file=sys.stderr)
         raise SystemExit(2)
     record = run(names, hours=args.hours)

@@ -28,6 +28,7 @@ import numpy as np
 import rotopt
 from rotopt import laws
 from rotopt.files import write_json
+from rotopt.integrate import time_grid
 from rotopt.units import DEG
 
 SAVE_DT_S = 600.0
@@ -106,11 +107,6 @@ def _numbers(text: str, what: str) -> list[float]:
     return values
 
 
-def _whole_saves(hours: float) -> bool:
-    saves = hours * 3600.0 / SAVE_DT_S
-    return saves >= 1.0 and abs(saves - round(saves)) < 1e-9 * saves
-
-
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--law", default="2axis-designed-ship", help="library flip law (default: the ship design)")
@@ -120,9 +116,12 @@ def main(argv=None) -> dict:
     p.add_argument("--out", type=Path, default=Path("rotopt-out") / "ship_delay", help="output folder")
     args = p.parse_args(argv)
     rates, scales = _numbers(args.rates_dps, "--rates-dps"), _numbers(args.dwell_scales, "--dwell-scales")
-    if args.law not in laws.names() or not _whole_saves(args.hours):
-        why = (f"--law: unknown {args.law!r}" if args.law not in laws.names()
-               else f"--hours: a positive whole number of {SAVE_DT_S:g} s, got {args.hours:g} h")  # fmt: skip
+    why = None if args.law in laws.names() else f"--law: unknown {args.law!r}"
+    try:
+        time_grid(args.hours * 3600.0, 1.0, SAVE_DT_S)  # the engines' own check of the horizon
+    except ValueError as err:
+        why = why or f"--hours {args.hours:g}: {err}"
+    if why:
         print(f"ship_delay: error: {why}", file=sys.stderr)
         raise SystemExit(2)
     record = run(args.law, rates, scales, hours=args.hours)

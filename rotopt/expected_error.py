@@ -117,13 +117,13 @@ def _step(c, step):
     )
 
 
-def _known_zero(x) -> bool:
-    """True if ``x`` is a concrete array of zeros (False for a traced one: it may be anything).
-    :class:`rotopt.objectives.Navigation` decides with it while its prior is concrete."""
+def has_rate_random_walk(prior: ImuPrior) -> bool | None:
+    """Whether ``prior`` has a non-zero rate random walk; ``None`` where its values are traced
+    (unknown). :class:`rotopt.objectives.Navigation` asks while its prior is concrete."""
     try:
-        return not np.any(np.asarray(x))
+        return bool(np.any(np.asarray(prior.std.noise.rrw)))
     except jax.errors.TracerArrayConversionError:
-        return False
+        return None
 
 
 @eqx.filter_jit
@@ -278,10 +278,10 @@ def covariance(
     check_inputs(law, prior.std, motion)
     n_saves, save_every = time_grid(duration_s, dt_s, save_dt_s)
     vertical_mask(vertical)
-    known_zero = _known_zero(prior.std.noise.rrw)
+    has_rrw = has_rate_random_walk(prior)
     if rate_random_walk is None:
-        rate_random_walk = not known_zero
-    elif not rate_random_walk and not known_zero and not isinstance(prior.std.noise.rrw, jax.core.Tracer):
+        rate_random_walk = has_rrw is not False
+    elif not rate_random_walk and has_rrw:
         raise ValueError("rate_random_walk: False, but the prior has a non-zero rate random walk")
     return _covariance(law, prior.std, motion, float(dt_s), n_saves, save_every, vertical, bool(terms),
                        check_block_steps(block_steps), bool(rate_random_walk))  # fmt: skip

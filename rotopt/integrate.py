@@ -118,28 +118,6 @@ def rk4_affine(f_stages, u_stages, dt):
     return m_mat, dt / 6.0 * (l1 + 2.0 * l2 + 2.0 * l3 + l4)
 
 
-def rk4_affine_constant(f, u_stages, dt):
-    """:func:`rk4_affine` for a system matrix that is the same at every stage of every step (a
-    fixed base): ``M`` once, and the forcing's maps of all steps as products with ``F^T``.
-
-    Args:
-        f: ``(n, n)`` the system matrix.
-        u_stages: ``(steps, 3, n)`` the forcing vectors at the stage times.
-        dt: step, s.
-
-    Returns:
-        ``(M, m)``: ``(n, n)`` and ``(steps, n)``; ``x_next = M x + m_k``.
-    """
-    m_mat, _ = rk4_affine(jnp.stack([f, f, f]), None, dt)
-    ft = f.T
-    u0, u1, u2 = u_stages[:, 0], u_stages[:, 1], u_stages[:, 2]
-    l1 = u0
-    l2 = u1 + (0.5 * dt) * (l1 @ ft)
-    l3 = u1 + (0.5 * dt) * (l2 @ ft)
-    l4 = u2 + dt * (l3 @ ft)
-    return m_mat, dt / 6.0 * (l1 + 2.0 * l2 + 2.0 * l3 + l4)
-
-
 def rk4_lyapunov_forcing(a_stages, q_stages, dt):
     """``Q_d`` ``(..., n, n)``: one RK4 step of ``P' = A P + P A^T + Q`` from ``P = 0``.
 

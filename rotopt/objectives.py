@@ -33,7 +33,7 @@ import numpy as np
 from rotopt import states
 from rotopt.coefficients import DETERMINISTIC
 from rotopt.error_dynamics import error_matrix, forcing_matrix
-from rotopt.expected_error import _known_zero, covariance
+from rotopt.expected_error import covariance, has_rate_random_walk
 from rotopt.floor import excess_m, invariant_floor
 from rotopt.imu import ImuPrior, to_vector
 from rotopt.integrate import time_grid
@@ -98,7 +98,8 @@ class Navigation(eqx.Module):
         floor_m: ``(2,)`` the law-invariant floor's ``(rms, final)``, m, or ``None``
             (set by :meth:`with_floor`); used by :meth:`values` only.
         rate_random_walk: :func:`rotopt.covariance`'s ``rate_random_walk``; static. By default
-            decided from the prior at construction (``False`` for a prior without one).
+            decided from the prior at construction (``False`` for a prior without one;
+            ``None``, left to :func:`rotopt.covariance`, for a traced prior).
     """
 
     prior: ImuPrior
@@ -116,7 +117,7 @@ class Navigation(eqx.Module):
         # decided while the prior is concrete, so a jit-compiled objective skips a channel
         # the prior does not have (rotopt.covariance's rate_random_walk)
         if self.rate_random_walk is None and isinstance(self.prior, ImuPrior):
-            self.rate_random_walk = not _known_zero(self.prior.std.noise.rrw)
+            self.rate_random_walk = has_rate_random_walk(self.prior)
 
     def __check_init__(self):
         _check_common(self.prior, self.motion)

@@ -5,8 +5,8 @@ Integration is classic RK4 with fixed step ``dt_s``, computed as one affine map 
 (:func:`rotopt.integrate.rk4_affine`) from the kinematics of a whole block of steps evaluated
 at once (:func:`rotopt.kinematics.grid_kinematics`); only the 9-state recursion is sequential.
 On a fixed base (``motion.fixed_base``) the system matrix is the same at every time, so the
-transition is computed once and only the forcing varies
-(:func:`rotopt.integrate.rk4_affine_constant`).
+transition is computed once (``rk4_affine`` of a system without a step axis) and only the
+forcing's maps per step.
 Everything is jit-compiled and differentiable (grad, jacfwd, vmap) in the law's parameters and
 the error coefficients.
 """
@@ -22,7 +22,6 @@ from rotopt.integrate import (
     MAX_BLOCK_STEPS,
     check_block_steps,
     rk4_affine,
-    rk4_affine_constant,
     scan_grid,
     time_grid,
 )
@@ -107,20 +106,20 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical, 
         u = stages(forcing(errors, kin)) * mask[None, None, :]
         if key is not None:  # the noise sample is held over its step, end point included
             u = u + (stages(noise_input(kin, mask)) @ held[:, None, :, None])[..., 0]
-        if motion.fixed_base:  # F is the same at every point: one transition for every step
+        if motion.fixed_base:  # F is the same at every point: one transition M for every step
             f = error_matrix(jax.tree.map(lambda a: a[0], kin)) * mask[:, None]
-            m_mat, m_vec = rk4_affine_constant(f, u, dt)
-            maps, apply = m_vec, lambda x, m: m_mat @ x + m
+            f = jnp.broadcast_to(f, (3, *f.shape))  # the three stages, no step axis
         else:
             f = stages(jax.vmap(error_matrix)(kin)) * mask[None, None, :, None]
-            maps = rk4_affine(f, u[..., None], dt)
-            apply = lambda x, m: m[0] @ x + m[1][:, 0]  # noqa: E731
+        m_mat, m_vec = rk4_affine(f, u[..., None], dt)  # on a fixed base M is one (9, 9), not per step
+        per_step = m_mat.ndim == 3
 
-        def step(x, m):
-            x = apply(x, m)
+        def step(x, maps):
+            mn, m = maps if per_step else (m_mat, maps)
+            x = mn @ x + m[:, 0]
             return x, x
 
-        x, xs = jax.lax.scan(step, x, maps)
+        x, xs = jax.lax.scan(step, x, (m_mat, m_vec) if per_step else m_vec)
         idx = jnp.array(keep, dtype=int)
         return (pos_after[-1], x, biases), (pos_after[idx], xs[idx])
 

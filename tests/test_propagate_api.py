@@ -415,17 +415,6 @@ def test_the_fixed_base_path_gives_the_general_path_numbers():
     np.testing.assert_allclose(fixed.horizontal_error_m, general.horizontal_error_m, rtol=1e-11, atol=1e-9)
 
 
-def test_rk4_affine_constant_is_rk4_affine_of_a_constant_system():
-    from rotopt.integrate import rk4_affine, rk4_affine_constant
-
-    rng = np.random.default_rng(0)
-    f, u = jnp.asarray(rng.normal(size=(9, 9))), jnp.asarray(rng.normal(size=(5, 3, 9)))
-    m, v = rk4_affine(jnp.broadcast_to(f, (5, 3, 9, 9)), u[..., None], 0.1)
-    mc, vc = rk4_affine_constant(f, u, 0.1)
-    np.testing.assert_allclose(mc, m[0], rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(vc, v[..., 0], rtol=1e-13, atol=1e-15)
-
-
 def test_a_prior_without_rate_random_walk_skips_its_channel_with_the_same_numbers():
     prior = rotopt.imu.grade("navigation")
     assert not np.any(np.asarray(prior.std.noise.rrw))  # the built-in grade has none
