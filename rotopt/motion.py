@@ -18,6 +18,9 @@ from rotopt.laws.profile import move_angle_rad
 from rotopt.rotations import euler_to_dcm
 from rotopt.units import DEG, KNOT_MPS
 
+TURN_RAMP_S = 10.0
+"""The raised-cosine ramp of a ship's turn rate, s."""
+
 
 class AbstractMotion(eqx.Module):
     """Contract: initial position, velocity ``(3,)`` ENU m/s and ``C_b^n`` ``(3, 3)`` at ``t``."""
@@ -143,8 +146,7 @@ class Ship(AbstractMotion):
 
     def course_at(self, t):
         """Course over ground, rad clockwise from North."""
-        ramp_s = 10.0
-        turned = move_angle_rad(t - self.turn_start_s, self.turn_angle_rad, self.turn_rate_rps, ramp_s)
+        turned = move_angle_rad(t - self.turn_start_s, self.turn_angle_rad, self.turn_rate_rps, TURN_RAMP_S)
         return self.course_rad + jnp.sum(turned)
 
     def velocity_enu_mps(self, t):

@@ -13,6 +13,11 @@ tracing). The vehicle motion, the sensor prior and the horizon are fields of the
   evaluations: how the projected sensor errors and their integrals over one cycle reach the
   position error (derivation in its docstring). A warm start; the verdict is
   :class:`Navigation`.
+* :class:`CycleResponse`: the deterministic error propagated exactly from one cycle's forcing
+  on a fixed base (~20 ms a law); :meth:`CycleResponse.on_ship` the same for a ship, with the
+  sea's rectified terms, its linear terms averaged over the sea's phases, the legs between
+  turns and each turn's kick (~1 s a law; within 4 % of the ship's covariance averaged over
+  random sea phases, ``experiments/ship_criterion.py``).
 * :class:`Calibration`: a smooth surrogate of the time at which every chosen coefficient is
   "good" (``sigma_k < 0.1``, the review's eq 14) in the filter's covariance channel
   (:func:`rotopt.kalman.covariance_channel`); its values hold the exact time
@@ -41,9 +46,11 @@ from rotopt.kalman import CalibrationModel, covariance_channel
 from rotopt.kinematics import kinematics
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.laws.fixed import NoRotation
+from rotopt.laws.profile import move_duration_s
 from rotopt.metrics import horizontal_error_quantiles
-from rotopt.motion import AbstractMotion
+from rotopt.motion import TURN_RAMP_S, AbstractMotion, Ship, Stationary
 from rotopt.observability import GRADES, time_to_good
+from rotopt.rotations import euler_to_dcm
 from rotopt.states import Vertical, vertical_mask
 
 STATISTICS = ("rms", "final", "both")
@@ -300,7 +307,7 @@ def hull_rectification(kin, sigma):
     single sinusoid ``E|x|`` is 13 % above the Gaussian's)."""
     axes = kin.C_sb.T  # rows: the sensor axes in body axes
     delay = -jnp.cross(axes @ sigma, axes) @ kin.C_bn.T  # row i: gyro i's drift rate, ENU
-    spread = jnp.sqrt(jnp.einsum("ij,jk,ik->i", axes, sigma, axes))
+    spread = jnp.sqrt(jnp.maximum(jnp.einsum("ij,jk,ik->i", axes, sigma, axes), 1e-30))  # finite slope at 0
     w = kin.omega_s_rps
     asymmetry = -kin.C_sn * (mean_abs(w, spread) - jnp.abs(w))[None, :]  # replaces |w| by E|w + x|
     g = jnp.zeros((states.N_NAV, size(DETERMINISTIC)))
@@ -308,33 +315,228 @@ def hull_rectification(kin, sigma):
     return g.at[states.ATT, columns("gyro_asymmetry")].set(asymmetry)
 
 
-def _cycle_forcing(objective, law):
-    """``(ts (n,), gs (n, 9, p), span)``: the forcing per unit coefficient times its sigma (flat
-    deterministic coefficients, :data:`rotopt.coefficients.DETERMINISTIC` order) at the
-    ``objective.n_samples`` midpoints of one cycle of ``law`` (of ``objective.duration_s`` for a
-    law without a finite cycle), vertical rows masked, and that span, s; the prior, motion and
-    vertical mode are the objective's, and its ``hull_rate_cov_rps2`` (if any) adds
-    :func:`hull_rectification`."""
-    prior, motion, vertical = objective.prior, objective.motion, objective.vertical
-    n_samples, duration_s = objective.n_samples, objective.duration_s
+def _forcing_at(objective, law, t, motion=None):
+    """``(9, p)``: the forcing per unit coefficient times its sigma (flat deterministic
+    coefficients, :data:`rotopt.coefficients.DETERMINISTIC` order) at ``t`` along ``motion``
+    (default the objective's), vertical rows masked; the prior and vertical mode are the
+    objective's, and its ``hull_rate_cov_rps2`` (if any) adds :func:`hull_rectification`."""
+    motion = objective.motion if motion is None else motion
     hull = getattr(objective, "hull_rate_cov_rps2", None)
-    mask = vertical_mask(vertical)
-    std = prior.std
-    flat_sigma = to_vector(std, DETERMINISTIC)
-    clean = std.without_noise()
-    pos = motion.initial_position
+    std = objective.prior.std
+    pos = objective.motion.initial_position
+    kin = kinematics(motion, law, t, pos[0], pos[2])
+    forcing = forcing_matrix(std.without_noise(), DETERMINISTIC, kin)
+    if hull is not None:
+        forcing = forcing + hull_rectification(kin, hull)
+    return forcing * vertical_mask(objective.vertical)[:, None] * to_vector(std, DETERMINISTIC)[None, :]
+
+
+def _cycle_forcing(objective, law):
+    """``(ts (n,), gs (n, 9, p), span)``: :func:`_forcing_at` at the ``objective.n_samples``
+    midpoints of one cycle of ``law`` (of ``objective.duration_s`` for a law without a finite
+    cycle), and that span, s."""
     period = law.period_s
-    span = jnp.where(jnp.isfinite(period), period, duration_s)
-    ts = (jnp.arange(n_samples, dtype=float) + 0.5) / n_samples * span
+    span = jnp.where(jnp.isfinite(period), period, objective.duration_s)
+    ts = (jnp.arange(objective.n_samples, dtype=float) + 0.5) / objective.n_samples * span
+    return ts, jax.vmap(lambda t: _forcing_at(objective, law, t))(ts), span
 
-    def g(t):
-        kin = kinematics(motion, law, t, pos[0], pos[2])
-        forcing = forcing_matrix(clean, DETERMINISTIC, kin)
-        if hull is not None:
-            forcing = forcing + hull_rectification(kin, hull)
-        return forcing * mask[:, None] * flat_sigma[None, :]
 
-    return ts, jax.vmap(g)(ts), span
+class _SeaWaves(AbstractMotion):
+    """At rest on a course, with each Euler angle (yaw, pitch, roll) ``s sin(Omega t) + c cos(Omega
+    t)``: the sea state of a :class:`rotopt.motion.Ship` written linearly in its amplitudes."""
+
+    lat_rad: jax.Array
+    lon_rad: jax.Array
+    h_m: jax.Array
+    course_rad: jax.Array
+    omega_rps: jax.Array  # (3,)
+    sin_rad: jax.Array  # (3,)
+    cos_rad: jax.Array  # (3,)
+
+    def velocity_enu_mps(self, t):
+        return jnp.zeros(3) * t
+
+    def attitude_cbn(self, t):
+        wave = self.sin_rad * jnp.sin(self.omega_rps * t) + self.cos_rad * jnp.cos(self.omega_rps * t)
+        return euler_to_dcm(self.course_rad + wave[0], wave[1], wave[2])
+
+
+SEA_FIELDS = ("gyro_scale", "gyro_axis_rad", "gyro_asymmetry", "gyro_delay_s")
+"""The coefficients whose forcing has a part linear in the sea that a law turns into a slow error:
+the gyro terms that read the rate, which each flip multiplies by the hull's. Measured
+(``CycleResponse`` at rest, ``2axis-designed-ship``, navigation grade, 24 h, the default sea
+state, each coefficient alone): the sea's linear part adds 75.9 m to the delay term, 57.4 m to
+the axis misalignment, 7.0 m to the scale factor and 6.7 m to the asymmetry; 0.2 m or less to
+every other coefficient (biases, accelerometer terms, g-sensitivity), which are left out."""
+
+
+def sea_linear_forcing(objective, law, ts):
+    """``[(h (n, 9, p) complex, Omega rad/s), ...]``, one per sinusoid of the sea state
+    ``objective.sea`` (a :class:`rotopt.motion.Ship`: yaw, pitch, roll, on its course at rest):
+    the part of the forcing (as in :func:`_cycle_forcing`) linear in that sinusoid for the
+    coefficients :data:`SEA_FIELDS` (``p`` their flat size, at their sigmas), at the times
+    ``ts`` of the first cycle, as ``h = D_0 - i D_{pi/2}``, ``D_phi`` the forcing's derivative in
+    the sinusoid's amplitude (at zero amplitude, times the sea's amplitude) with the phase ``phi``.
+
+    A sinusoid ``a sin(Omega t + phi)`` of one Euler angle enters the forcing, to first order in
+    ``a``, as ``D_phi(t) = P(t) sin(Omega t + phi) + Q(t) cos(Omega t + phi)``, with ``P`` and ``Q``
+    periodic with the law (they hold the law's attitude and gimbal rates: a gyro delay's
+    ``-D omegadot`` has the products of the gimbal's rate and the hull's, the scale-factor
+    asymmetry ``k sign(omega_g) omega_hull`` during a flip). Then ``D_phi = Re(h e^{i phi})``
+    and, in cycle ``m`` of period ``T``, the forcing is the first cycle's times
+    ``e^{i Omega m T}``; the response inherits both, and its square averaged over a phase
+    uniform in ``[0, 2 pi)`` is half the squared modulus of the complex response."""
+    sea, pos, vertical = objective.sea, objective.motion.initial_position, objective.vertical
+    mask = vertical_mask(vertical)
+    std = objective.prior.std
+    flat_sigma = to_vector(std, SEA_FIELDS)
+    clean = std.without_noise()
+    omega = 2.0 * jnp.pi / sea.period_s
+    waves = _SeaWaves(lat_rad=pos[0], lon_rad=pos[1], h_m=pos[2], course_rad=sea.course_rad, omega_rps=omega,
+                      sin_rad=jnp.zeros(3), cos_rad=jnp.zeros(3))  # fmt: skip
+
+    def linear(t):  # (9, p, 2, 3): d forcing / d (sine, cosine amplitude of each Euler angle)
+        def forcing(amp):
+            m = eqx.tree_at(lambda m: (m.sin_rad, m.cos_rad), waves, (amp[0], amp[1]))
+            return forcing_matrix(clean, SEA_FIELDS, kinematics(m, law, t, pos[0], pos[2]))
+
+        return jax.jacfwd(forcing)(jnp.zeros((2, 3))) * (mask[:, None] * flat_sigma[None, :])[..., None, None]
+
+    d = jax.vmap(linear)(ts)
+    a = sea.amplitude_rad
+    return [(jax.lax.complex(d[..., 0, j] * a[j], -d[..., 1, j] * a[j]), omega[j]) for j in range(3)]
+
+
+def _legs_of(sea, duration_s):
+    """``(starts_s, headings_rad, lats_rad, turns_s)``: the legs of ``sea``'s course, each turn
+    taken at its midpoint, the latitude at each leg's middle (dead reckoning at the ship's speed
+    on a sphere of the meridian radius at the start), and each turn's ``(start_s, duration_s)``
+    (within the horizon; one leg and no turn without a sea or without turns)."""
+    if sea is None:
+        return (0.0,), (None,), (None,), ()
+    from rotopt import earth
+
+    course, lat, speed = float(sea.course_rad), float(sea.lat_rad), float(sea.speed_mps)
+    starts, headings, windows = [0.0], [course], []
+    rate = float(sea.turn_rate_rps)
+    turns = zip(np.asarray(sea.turn_start_s).tolist(), np.asarray(sea.turn_angle_rad).tolist())
+    for start, angle in sorted(turns):
+        course += angle
+        dur = float(move_duration_s(angle, rate, TURN_RAMP_S))
+        if start + 0.5 * dur < duration_s:
+            starts.append(start + 0.5 * dur)
+            headings.append(course)
+            windows.append((start, dur))
+    north_rad_per_s = speed / float(earth.radii_m(lat)[0])
+    ends = [*starts[1:], duration_s]
+    lats, at = [], lat
+    for t0, t1, c in zip(starts, ends, headings):
+        lats.append(at + north_rad_per_s * math.cos(c) * 0.5 * (t1 - t0))
+        at += north_rad_per_s * math.cos(c) * (t1 - t0)
+    return tuple(starts), tuple(headings), tuple(lats), tuple(windows)
+
+
+def _cycle_response(system, gs, span, times, n_bits, omega_rps=None):
+    """``(len(times), 9, p)``: the response from rest at 0 to the forcing ``gs`` (``(n, 9, p)``
+    at the midpoints of the first cycle of length ``span``), repeated in cycle ``m`` times
+    ``e^{i omega m span}`` (``omega_rps``; ``None``: real, repeated as it is), at ``times``.
+    :class:`CycleResponse`'s recursion."""
+    n = gs.shape[0]
+    d = span / n
+    step, half = jsl.expm(system * d), jsl.expm(system * (0.5 * d))
+    if omega_rps is not None:
+        step, half = step.astype(complex), half.astype(complex)
+    weight = jnp.asarray(d).astype(step.dtype)
+
+    def horner(carry, g):
+        y, e = carry
+        y = step @ y + half @ g * weight
+        return (y, step @ e), (y, step @ e)
+
+    eye = jnp.eye(system.shape[0], dtype=step.dtype)
+    zero = jnp.zeros(gs.shape[1:], dtype=step.dtype)
+    _, (ys, es) = jax.lax.scan(horner, (zero, eye), gs)
+    ys = jnp.concatenate([zero[None], ys])  # response from rest at j d, j = 0..n
+    es = jnp.concatenate([eye[None], es])  # exp(F j d)
+
+    def phase(k):  # r^k, r = e^{i omega span}
+        if omega_rps is None:
+            return jnp.ones(())
+        return jax.lax.complex(jnp.cos(omega_rps * span * k), jnp.sin(omega_rps * span * k))
+
+    # x_k = sum_{m<k} Phi^(k-1-m) r^m y_n = r^(k-1) sum_{j<k} (Phi / r)^j y_n
+    table = _doubling_powers(es[n] / phase(1.0), n_bits)
+
+    def at(t):
+        k = jnp.floor(t / span)
+        u = (t - k * span) / d
+        jf = jnp.clip(jnp.floor(u), 0.0, n - 1.0)
+        j = jf.astype(int)
+        w = (u - jf).astype(ys.dtype)  # linear in time between the states at j d and (j + 1) d
+        x_k = phase(k - 1.0) * (_power_sum(table, k.astype(int)) @ ys[n])
+        r = phase(k)
+        return (1.0 - w) * (es[j] @ x_k + r * ys[j]) + w * (es[j + 1] @ x_k + r * ys[j + 1])
+
+    return jax.vmap(at)(times)
+
+
+def _legs_response(legs, span, saves, n_bits, omega_rps=None, kicks=None):
+    """``(len(saves), 9, p)``: the response at ``saves`` to a forcing that is ``gs_L`` (as in
+    :func:`_cycle_response`) under the system ``F_L`` from each leg's start ``t_L`` on: ``legs``
+    is ``[(t_L, F_L, gs_L), ...]``, ``t_0 = 0``; ``kicks[L - 1]`` (if given) is added to the state
+    at ``t_L``. Within leg ``L``, ``x(t) = exp(F_L (t - t_L)) (x_L - Y_L(t_L)) + Y_L(t)``, ``Y_L``
+    the response from rest at 0 to ``gs_L`` under ``F_L`` alone, and ``x_{L+1}`` is that at
+    ``t_{L+1}`` plus its kick."""
+    total = 0.0
+    ends = [t for t, _, _ in legs[1:]] + [math.inf]
+    x_l = 0.0
+    for k, ((t0, system, gs), t1) in enumerate(zip(legs, ends)):
+        edges = jnp.asarray([t0, t1 if math.isfinite(t1) else t0])
+        y = _cycle_response(system, gs, span, jnp.concatenate([saves, edges]), n_bits, omega_rps)
+        y_s, y_0, y_1 = y[:-2], y[-2], y[-1]
+        if t0 > 0.0:
+            dx = x_l - y_0
+            inside = (saves > t0) & (saves <= t1)
+            x = _expm_times(system, jnp.maximum(saves - t0, 0.0)).astype(y.dtype) @ dx + y_s
+        else:
+            dx, inside, x = None, saves <= t1, y_s
+        total = total + jnp.where(inside[:, None, None], x, 0.0)
+        if math.isfinite(t1):
+            x_l = y_1 if t0 == 0.0 else jsl.expm(system * (t1 - t0)).astype(y.dtype) @ dx + y_1
+            if kicks is not None:
+                x_l = x_l + kicks[k]
+    return total
+
+
+def _expm_times(system, times):
+    """``(len(times), 9, 9)``: ``exp(F t)`` at each of ``times``."""
+    return jax.vmap(lambda v: jsl.expm(system * v))(times)
+
+
+def _turn_kicks(objective, law):
+    """``[(9, p), ...]``, one per turn: what the legs leave out of the ship's turns
+    (:meth:`CycleResponse.legs` switch the course at each turn's midpoint), as an impulse there:
+    the forcing along the turn (the ship without its sea, its course turning as it does) less
+    the legs' forcing, integrated over the turn at 0.5 s (the rate a misaligned or
+    scale-factor-erred gyro reads while the hull turns: 60 deg of turn through 3 arcsec of
+    misalignment is a 3 arcsec kick)."""
+    legs = objective.legs()
+    kicks = []
+    for k, (start, dur) in enumerate(objective.leg_turns_s):
+        (_, before), (mid, after) = legs[k], legs[k + 1]
+        n = max(2, math.ceil(dur / 0.5))
+        ts = start + (jnp.arange(n, dtype=float) + 0.5) * (dur / n)
+
+        def excess(t, mid=mid, before=before, after=after):
+            def along(leg):  # the turn at the leg's latitude, less the leg
+                turning = eqx.tree_at(lambda m: (m.amplitude_rad, m.lat_rad), objective.sea,
+                                      (jnp.zeros(3), leg.motion.lat_rad))  # fmt: skip
+                return _forcing_at(leg, law, t, motion=turning) - _forcing_at(leg, law, t)
+
+            return jnp.where(t < mid, along(before), along(after))
+
+        kicks.append(jnp.sum(jax.vmap(excess)(ts), axis=0) * (dur / n))
+    return kicks
 
 
 class CycleCriterion(eqx.Module):
@@ -433,8 +635,8 @@ def _doubling_powers(phi, bits):
     """``(bits, 2n, 2n)``: ``A^(2^i)`` for ``A = [[phi, I], [0, I]]``, whose ``k``-th power holds
     ``sum_{j<k} phi^j`` top right."""
     n = phi.shape[0]
-    eye = jnp.eye(n)
-    aug = jnp.block([[phi, eye], [jnp.zeros((n, n)), eye]])
+    eye = jnp.eye(n, dtype=phi.dtype)
+    aug = jnp.block([[phi, eye], [jnp.zeros((n, n), dtype=phi.dtype), eye]])
     _, table = jax.lax.scan(lambda sq, _: (sq @ sq, sq), aug, None, length=bits)
     return table
 
@@ -447,7 +649,7 @@ def _power_sum(table, k):
     def body(i, acc):
         return jnp.where((k >> i) & 1, acc @ table[i], acc)
 
-    return jax.lax.fori_loop(0, table.shape[0], body, jnp.eye(2 * n))[:n, n:]
+    return jax.lax.fori_loop(0, table.shape[0], body, jnp.eye(2 * n, dtype=table.dtype))[:n, n:]
 
 
 class CycleResponse(eqx.Module):
@@ -480,10 +682,29 @@ class CycleResponse(eqx.Module):
     rate covariance ``hull_rate_cov_rps2`` (:func:`hull_rate_covariance` of the ship): the
     forcing then holds the two terms that rectify the sea's oscillation, the gyro delays' drift
     and the scale-factor asymmetry's mean (:func:`hull_rectification`), the law-dependent costs
-    of the sea; what is linear in the hull's rates averages out and is not in it, nor are turns.
+    of the sea. What is linear in the hull's motion has zero mean over the sea's phases but not
+    zero variance: each flip multiplies the hull's rate by the gimbal's and leaves a kick set by
+    the sea's phase at that flip (the gimbal x hull products of a delay, the asymmetry's
+    ``k sign(omega_g) omega_hull``). Pass the ship as ``sea`` to add it: for each of its yaw,
+    pitch and roll sinusoids, the response to the forcing linear in it
+    (:func:`sea_linear_forcing`, :data:`SEA_FIELDS`), its square averaged over a uniform phase,
+    added to the squared error (exact for a response quadratic in the sea: against the
+    covariance at four roll phases a quarter period apart, 2axis-16pos, 2 h, the delay term
+    agrees to 0.05 %). With ``sea`` the error also runs along the ship's legs (:meth:`legs`: its
+    course, speed and the latitude at each leg's middle between turns, each turn taken at its
+    midpoint, ``F`` and the forcing of each leg), and each turn adds the kick the legs miss
+    (:func:`_turn_kicks`: the rate a scale-factor-erred or misaligned gyro reads while the hull
+    turns). :meth:`on_ship` builds it all from the ship. Against the issue's ship (12 kn, turns
+    at 6 h and 14 h), its deterministic error over 24 h is within 4 % of the covariance's RMS
+    over eight random sea phases for five laws (``experiments/ship_criterion.py``), where the
+    fixed-base response is up to 2 times too small.
 
     Attributes:
-        prior, motion: sensor grade and vehicle motion.
+        prior, motion: sensor grade and vehicle motion (with ``sea``: at rest at the ship's start).
+        sea: a :class:`rotopt.motion.Ship` whose sea state enters with random phases, and whose
+            legs and turns the error runs along, or ``None``.
+        leg_starts_s, leg_headings_rad, leg_lats_rad, leg_turns_s: the sea's legs (start, course,
+            latitude at the middle) and turns ``(start_s, duration_s)``; static.
         hull_rate_cov_rps2: ``(3, 3)`` the vehicle's rate covariance in body axes, rad^2/s^2, or
             ``None`` (no oscillation).
         system: ``(9, 9)`` ``F`` at the start of the motion, vertical rows masked.
@@ -496,6 +717,11 @@ class CycleResponse(eqx.Module):
     system: jax.Array
     rows: jax.Array
     hull_rate_cov_rps2: jax.Array | None
+    sea: Ship | None
+    leg_starts_s: tuple = eqx.field(static=True)
+    leg_headings_rad: tuple = eqx.field(static=True)
+    leg_lats_rad: tuple = eqx.field(static=True)
+    leg_turns_s: tuple = eqx.field(static=True)
     duration_s: float = eqx.field(static=True)
     save_dt_s: float = eqx.field(static=True)
     n_samples: int = eqx.field(static=True)
@@ -503,8 +729,22 @@ class CycleResponse(eqx.Module):
     statistic: str = eqx.field(static=True)
 
     def __init__(self, prior, motion, *, duration_s: float, save_dt_s: float = 600.0, n_samples: int = 4096,
-                 vertical: Vertical = "held", statistic: str = "rms", hull_rate_cov_rps2=None):  # fmt: skip
+                 vertical: Vertical = "held", statistic: str = "rms", hull_rate_cov_rps2=None,
+                 sea: Ship | None = None):  # fmt: skip
         _, mask = _check_cycle(prior, motion, duration_s, save_dt_s, n_samples, vertical, statistic)
+        if sea is not None and not isinstance(sea, Ship):
+            raise ValueError(f"sea: expected a rotopt.motion.Ship (its sea state), got {type(sea).__name__}")
+        if sea is not None and not isinstance(motion, Stationary):
+            raise ValueError(f"sea: expects the motion at rest (a Stationary at the ship's start), "
+                             f"got {type(motion).__name__}")  # fmt: skip
+        if sea is not None:
+            course, heading = (float(x) * 180.0 / math.pi for x in (sea.course_rad, motion.heading_rad))
+            if abs(course - heading) > 1e-9:
+                raise ValueError(f"sea: its course ({course:g} deg) must be the motion's heading "
+                                 f"({heading:g} deg)")  # fmt: skip
+        self.sea = sea
+        legs = _legs_of(sea, duration_s)
+        self.leg_starts_s, self.leg_headings_rad, self.leg_lats_rad, self.leg_turns_s = legs
         if hull_rate_cov_rps2 is not None:
             hull = np.asarray(hull_rate_cov_rps2, dtype=float)
             ok = hull.shape == (3, 3) and np.all(np.isfinite(hull))
@@ -523,39 +763,62 @@ class CycleResponse(eqx.Module):
         self.system = _system_at_start(motion, mask)
         self.rows = _position_rows_m(pos[0], pos[2])
 
+    @classmethod
+    def on_ship(cls, prior, ship: Ship, **kwargs) -> "CycleResponse":
+        """The ship criterion: ``ship`` (a :class:`rotopt.motion.Ship`) at rest at its start
+        (``Stationary`` at its latitude and course), its hull's rate covariance
+        (:func:`hull_rate_covariance`) and its sea state and turns (``sea=ship``); ``kwargs`` as
+        for the constructor (``duration_s`` required)."""
+        if not isinstance(ship, Ship):
+            raise ValueError(f"ship: expected a rotopt.motion.Ship, got {type(ship).__name__}")
+        deg = 180.0 / math.pi
+        rest = Stationary(lat_deg=float(ship.lat_rad) * deg, lon_deg=float(ship.lon_rad) * deg,
+                          heading_deg=float(ship.course_rad) * deg)  # fmt: skip
+        return cls(prior, rest, hull_rate_cov_rps2=hull_rate_covariance(ship), sea=ship, **kwargs)
+
+    def legs(self) -> list:
+        """``[(t_L, objective_L), ...]``: without ``sea``, this objective alone; with it, one leg
+        for every course of the sea's ship (:attr:`leg_starts_s`: each turn taken at its
+        midpoint), ``objective_L`` this objective with the motion the ship cruising on that
+        course (its speed, no sea, no turns) and ``F`` there (``system``)."""
+        if self.sea is None:
+            return [(0.0, self)]
+        out = []
+        for t, heading, lat in zip(self.leg_starts_s, self.leg_headings_rad, self.leg_lats_rad):
+            h, lat = jnp.asarray(heading), jnp.asarray(lat)
+            sea = eqx.tree_at(lambda m: (m.course_rad, m.lat_rad), self.sea, (h, lat))
+            cruise = eqx.tree_at(lambda m: (m.amplitude_rad, m.turn_angle_rad), sea,
+                                 (jnp.zeros(3), jnp.zeros_like(sea.turn_angle_rad)))  # fmt: skip
+            system = _system_at_start(cruise, vertical_mask(self.vertical))
+            rows = _position_rows_m(lat, cruise.h_m)
+            leg = eqx.tree_at(lambda o: (o.motion, o.sea, o.system, o.rows), self,
+                              (cruise, sea, system, rows))  # fmt: skip
+            out.append((t, leg))
+        return out
+
     def series_m(self, law):
-        """``(t_s, horizontal_rms_m)`` at the saved times (from 0), deterministic part, m."""
-        _, gs, span = _cycle_forcing(self, law)
-        n, f = self.n_samples, self.system
-        d = span / n
-        step, half = jsl.expm(f * d), jsl.expm(f * (0.5 * d))
-
-        def horner(carry, g):
-            y, e = carry
-            y = step @ y + half @ g * d
-            return (y, step @ e), (y, step @ e)
-
-        zero = jnp.zeros(gs.shape[1:])
-        _, (ys, es) = jax.lax.scan(horner, (zero, jnp.eye(f.shape[0])), gs)
-        ys = jnp.concatenate([zero[None], ys])  # response from rest at j d, j = 0..n
-        es = jnp.concatenate([jnp.eye(f.shape[0])[None], es])  # exp(F j d)
-        phi = es[n]
+        """``(t_s, horizontal_rms_m)`` at the saved times (from 0), deterministic part, m (with
+        ``sea``: and the sea's linear part, its square averaged over the sea's phases)."""
         saves = jnp.arange(round(self.duration_s / self.save_dt_s) + 1, dtype=float) * self.save_dt_s
         bits = max(1, math.ceil(math.log2(self.duration_s / self.save_dt_s + 2.0)) + 12)
-        table = _doubling_powers(phi, bits)  # shared by every saved time
-
-        def at(t):
-            k = jnp.floor(t / span)
-            r = (t - k * span) / d
-            jf = jnp.clip(jnp.floor(r), 0.0, n - 1.0)
-            j = jf.astype(int)
-            w = r - jf  # linear in time between the states at j d and (j + 1) d: continuous in the law
-            x_k = _power_sum(table, k.astype(int)) @ ys[n]
-            x = (1.0 - w) * (es[j] @ x_k + ys[j]) + w * (es[j + 1] @ x_k + ys[j + 1])
-            return jnp.sum((self.rows @ x) ** 2)
-
+        legs = self.legs()
+        forcing = [(t, o.system, _cycle_forcing(o, law)) for t, o in legs]
+        ts, _, span = forcing[0][2]
+        kicks = _turn_kicks(self, law) if len(legs) > 1 else None
+        x = _legs_response([(t, f, gs) for t, f, (_, gs, _) in forcing], span, saves[1:], bits, kicks=kicks)
+        # each save in metres at its leg's latitude
+        leg_of = jnp.searchsorted(jnp.asarray(self.leg_starts_s), saves[1:], side="left") - 1
+        rows = jnp.stack([o.rows for _, o in legs])[jnp.maximum(leg_of, 0)]
+        sq = jnp.sum(jnp.einsum("sij,sjp->sip", rows, x) ** 2, axis=(1, 2))
+        if self.sea is not None:
+            sea = [(t, o.system, sea_linear_forcing(o, law, ts)) for t, o in legs]
+            for j in range(3):  # yaw, pitch, roll: independent phases, each squared response halved
+                z = _legs_response([(t, f, parts[j][0]) for t, f, parts in sea], span, saves[1:], bits,
+                                   omega_rps=sea[0][2][j][1])  # fmt: skip
+                hz = jnp.einsum("sij,sjp->sip", rows.astype(z.dtype), z)
+                sq = sq + 0.5 * jnp.sum(jnp.real(hz) ** 2 + jnp.imag(hz) ** 2, axis=(1, 2))  # smooth at 0
         # at t = 0 the error is zero; sqrt(0) would give a NaN gradient
-        return saves, jnp.concatenate([jnp.zeros(1), jnp.sqrt(jax.vmap(at)(saves[1:]))])
+        return saves, jnp.concatenate([jnp.zeros(1), jnp.sqrt(sq)])
 
     def __call__(self, law):
         return _statistic(self.series_m(law)[1], self.statistic)
