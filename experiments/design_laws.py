@@ -48,9 +48,12 @@ The other designs:
   excess is the design (:func:`_pick_universal`) and ``--figure`` draws the Pareto front.
 * ``2axis-designed-ship``: ``2axis-designed-nav`` annealed on the ship (stage 2 with the mean
   over four sea states, ``rotopt.motion.sea_states``, of the 24 h covariance at 1 s as the
-  criterion: a law tuned to one sea realization fits its phases, not the ship), judged on the
-  issue's ship, on every sea state and on the fixed base. It ships only if the anneal improves
-  on ``2axis-designed-nav``; otherwise the study goes to ``rotopt-out/design_laws/``.
+  criterion: a law tuned to one sea realization fits its phases, not the ship), then its flip
+  angles annealed again on the ship criterion ``rotopt.objectives.CycleResponse.on_ship``
+  (:func:`_ship_stage`: the sea's terms averaged over its phases, the turns, ~1 s a law), judged
+  on the issue's ship, on every sea state and on the fixed base. It ships only if the result
+  improves on ``2axis-designed-nav`` by the stage-2 criterion; otherwise the study goes to
+  ``rotopt-out/design_laws/``.
 
 Every anneal saves its state after each iteration (``rotopt-out/design_laws/NAME.anneal.json``);
 a restarted run with the same settings goes on from it and gives the same law.
@@ -195,6 +198,7 @@ DESIGNS = {
         population=8,
         report_every=1,
         dwell_choices_s=(20.0, 40.0, 60.0, 80.0, 100.0),
+        ship_stage=dict(iterations=60, population=16, seed=0),
         compare=("2axis-designed-nav", "2axis-8pos", "2axis-5min", "2axis-16pos", "2axis-16pos-improved"),
     ),
     "2axis-designed-calib": dict(
@@ -341,6 +345,41 @@ def _refine_dwells(law, scales, prior, base, duration_s):
                          "picked_scale": float(scales[best])}  # fmt: skip
 
 
+def _ship_stage(name: str, stage: dict, law, prior, motion, duration_s: float, progress: bool):
+    """Stage 2c of the ship design: ``law``'s flip angles annealed on the 90 deg lattice, dwells
+    kept, on the ship criterion ``rotopt.objectives.CycleResponse.on_ship`` (the fixed-base cycle
+    response with what the ship adds: the sea's rectified terms, the sea's linear terms averaged
+    over its phases, the turns; ~1 s a law where the four sea states' covariances cost 10 s).
+    Checkpointed like stage 2 (``NAME.ship.anneal.json``). Returns ``(law, the stage's record)``."""
+    n = ob.samples_for(law)
+    crit = ob.CycleResponse.on_ship(prior, motion, duration_s=duration_s, n_samples=n, statistic="both")
+    method = (f"rotopt.optimize.anneal, angles only, rotopt.objectives.CycleResponse.on_ship(ship, "
+              f"statistic='both', n_samples={n})")  # fmt: skip
+    settings = {"method": method, **stage, "start": _fingerprint(law)}
+    ckpt = _checkpoint_path(f"{name}.ship")
+    doc = read_json(ckpt)
+    resume = None
+    if isinstance(doc, dict) and doc.get("settings") == json.loads(json.dumps(settings)):
+        resume = opt.AnnealState.from_json(doc["state"])
+    t0 = time.perf_counter()
+
+    def report(it, best, _law):
+        if progress and (it % 10 == 0 or it == stage["iterations"] - 1):
+            print(f"  ship stage {it + 1}/{stage['iterations']}: best {best:.1f} m "
+                  f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
+
+    def save(state):
+        write_json(ckpt, {"settings": settings, "state": state.to_json()})
+
+    r = opt.anneal(crit, law, iterations=stage["iterations"], population=stage["population"],
+                   seed=stage["seed"], temperature=0.02, cooling=0.99, callback=report, resume=resume,
+                   on_state=save)  # fmt: skip
+    record = {"method": method, **stage, "criterion_start_m": float(eqx.filter_jit(crit)(law)),
+              "criterion_best_m": float(r.loss), "history_m": [float(x) for x in r.history],
+              "resumed_after": None if resume is None else resume.iteration}  # fmt: skip
+    return laws.compact(r.law), record
+
+
 def _anneal_design(name: str, spec: dict, iterations: int | None, progress: bool) -> dict:
     """Stages 1-3 of the module docstring (the navigation designs). The anneal's state is saved
     after every iteration (:func:`_checkpoint_path`); a restarted run with the same settings
@@ -374,12 +413,15 @@ def _anneal_design(name: str, spec: dict, iterations: int | None, progress: bool
                    dwell_choices_s=spec["dwell_choices_s"], temperature=0.02, cooling=0.99,
                    callback=report, resume=resume, on_state=save)  # fmt: skip
     law = laws.compact(r.law)
-    refine = None
+    refine = ship = None
     if spec.get("dwell_scales"):
         law, refine = _refine_dwells(law, spec["dwell_scales"], prior, base, duration_s)
+    if spec.get("ship_stage"):
+        law, ship = _ship_stage(name, spec["ship_stage"], law, prior, base, duration_s, progress)
     search_s = time.perf_counter() - t0
     limits = laws.GimbalLimits().check(law)
     criterion_start = float(eqx.filter_jit(crit)(start))
+    criterion_law = float(r.loss) if ship is None else float(eqx.filter_jit(crit)(law))
     t1 = time.perf_counter()
     seas = rotopt.motion.sea_states(base) if spec.get("criterion") == "sea_states" else [base]
     floors = [floor_of(prior, sea, spec["gimbal_axes"], duration_s) for sea in seas]  # seas[0]: base
@@ -394,7 +436,7 @@ def _anneal_design(name: str, spec: dict, iterations: int | None, progress: bool
                    "dwell_choices_s": list(spec["dwell_choices_s"]),
                    "criterion_start_m": criterion_start, "criterion_best_m": float(r.loss),
                    "history_m": [float(x) for x in r.history],
-                   "refine": refine,
+                   "refine": refine, "ship_stage": ship, "criterion_law_m": criterion_law,
                    "search_s": search_s, "resumed_after": None if resume is None else resume.iteration},
         "limits_met": bool(limits.met), "limits": str(limits), "measured": measured,
     }  # fmt: skip
@@ -410,7 +452,7 @@ def _anneal_design(name: str, spec: dict, iterations: int | None, progress: bool
         fixed_floor = floor_of(prior, fixed, spec["gimbal_axes"], duration_s)
         design["fixed_base"] = verdict(law, prior, fixed, fixed_floor, duration_s)
         # ship only a law the search improved (else its start is the ship's law too)
-        design["ships"] = bool(r.loss < criterion_start)
+        design["ships"] = bool(criterion_law < criterion_start)
     design["search"]["verdict_s"] = time.perf_counter() - t1
     return {"law": law, "design": design}
 
