@@ -52,6 +52,7 @@ from rotopt.motion import TURN_RAMP_S, AbstractMotion, Ship, Stationary
 from rotopt.observability import GRADES, time_to_good
 from rotopt.rotations import euler_to_dcm
 from rotopt.states import Vertical, vertical_mask
+from rotopt.units import DEG
 
 STATISTICS = ("rms", "final", "both")
 """What :class:`Navigation` measures: the RMS over the horizon's saved times, the final value, or
@@ -738,7 +739,7 @@ class CycleResponse(eqx.Module):
             raise ValueError(f"sea: expects the motion at rest (a Stationary at the ship's start), "
                              f"got {type(motion).__name__}")  # fmt: skip
         if sea is not None:
-            course, heading = (float(x) * 180.0 / math.pi for x in (sea.course_rad, motion.heading_rad))
+            course, heading = (float(x) / DEG for x in (sea.course_rad, motion.heading_rad))
             if abs(course - heading) > 1e-9:
                 raise ValueError(f"sea: its course ({course:g} deg) must be the motion's heading "
                                  f"({heading:g} deg)")  # fmt: skip
@@ -771,9 +772,8 @@ class CycleResponse(eqx.Module):
         for the constructor (``duration_s`` required)."""
         if not isinstance(ship, Ship):
             raise ValueError(f"ship: expected a rotopt.motion.Ship, got {type(ship).__name__}")
-        deg = 180.0 / math.pi
-        rest = Stationary(lat_deg=float(ship.lat_rad) * deg, lon_deg=float(ship.lon_rad) * deg,
-                          heading_deg=float(ship.course_rad) * deg)  # fmt: skip
+        rest = Stationary(lat_deg=float(ship.lat_rad) / DEG, lon_deg=float(ship.lon_rad) / DEG,
+                          heading_deg=float(ship.course_rad) / DEG)  # fmt: skip
         return cls(prior, rest, hull_rate_cov_rps2=hull_rate_covariance(ship), sea=ship, **kwargs)
 
     def legs(self) -> list:
