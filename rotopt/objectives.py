@@ -514,14 +514,13 @@ def _expm_times(system, times):
     return jax.vmap(lambda v: jsl.expm(system * v))(times)
 
 
-def _turn_kicks(objective, law):
-    """``[(9, p), ...]``, one per turn: what the legs leave out of the ship's turns
-    (:meth:`CycleResponse.legs` switch the course at each turn's midpoint), as an impulse there:
+def _turn_kicks(objective, legs, law):
+    """``[(9, p), ...]``, one per turn: what the ``legs`` (:meth:`CycleResponse.legs`, which
+    switch the course at each turn's midpoint) leave out of the ship's turns, as an impulse there:
     the forcing along the turn (the ship without its sea, its course turning as it does) less
     the legs' forcing, integrated over the turn at 0.5 s (the rate a misaligned or
     scale-factor-erred gyro reads while the hull turns: 60 deg of turn through 3 arcsec of
     misalignment is a 3 arcsec kick)."""
-    legs = objective.legs()
     kicks = []
     for k, (start, dur) in enumerate(objective.leg_turns_s):
         (_, before), (mid, after) = legs[k], legs[k + 1]
@@ -804,7 +803,7 @@ class CycleResponse(eqx.Module):
         legs = self.legs()
         forcing = [(t, o.system, _cycle_forcing(o, law)) for t, o in legs]
         ts, _, span = forcing[0][2]
-        kicks = _turn_kicks(self, law) if len(legs) > 1 else None
+        kicks = _turn_kicks(self, legs, law) if len(legs) > 1 else None
         x = _legs_response([(t, f, gs) for t, f, (_, gs, _) in forcing], span, saves[1:], bits, kicks=kicks)
         # each save in metres at its leg's latitude
         leg_of = jnp.searchsorted(jnp.asarray(self.leg_starts_s), saves[1:], side="left") - 1
