@@ -14,7 +14,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from rotopt.laws.profile import move_angle_rad
+from rotopt.laws.profile import move_jets
 from rotopt.rotations import euler_to_dcm
 from rotopt.units import DEG, KNOT_MPS
 
@@ -146,7 +146,7 @@ class Ship(AbstractMotion):
 
     def course_at(self, t):
         """Course over ground, rad clockwise from North."""
-        turned = move_angle_rad(t - self.turn_start_s, self.turn_angle_rad, self.turn_rate_rps, TURN_RAMP_S)
+        turned = move_jets(t - self.turn_start_s, self.turn_angle_rad, self.turn_rate_rps, TURN_RAMP_S)[0]
         return self.course_rad + jnp.sum(turned)
 
     def velocity_enu_mps(self, t):

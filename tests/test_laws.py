@@ -546,3 +546,92 @@ def test_tri_axis_chain_rates_match_finite_differences():
         np.testing.assert_allclose(mid.C_sb[i].T @ c_dot, _skew_np(mid.omega_bs_s_rps[i]), atol=1e-7)
         w_dot = (plus.omega_bs_s_rps[i] - minus.omega_bs_s_rps[i]) / (2 * H)
         np.testing.assert_allclose(mid.omegadot_bs_s_rps2[i], w_dot, atol=1e-7)
+
+
+# --- written-out jets against forward-mode differentiation --------------------------------
+
+
+def _forward_mode_jets(law, t):
+    """The base class's angle jets: forward-mode differentiation of ``angles_rad`` in time."""
+    return laws.AbstractRotationLaw.angle_jets(law, jnp.asarray(t))
+
+
+@pytest.mark.parametrize(
+    "name", ["1axis-4pos", "2axis-16pos", "2axis-5min", "1axis-continuous", "1axis-reversal",
+             "2axis-continuous", "2axis-designed-ship"],
+)  # fmt: skip
+def test_written_out_angle_jets_equal_forward_mode(name):
+    law = _short(name)
+    ts = jnp.asarray(np.linspace(0.0, 2.3 * _horizon_s(law), 400))
+    ours = jax.jit(jax.vmap(law.angle_jets))(ts)
+    ref = jax.jit(jax.vmap(lambda t: _forward_mode_jets(law, t)))(ts)
+    for a, b, scale in zip(ours, ref, (1.0, 0.1, 0.01)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-13 * scale)
+    assert np.max(np.abs(np.asarray(ref[2]))) > 1e-3  # the grid sees the gimbals accelerate
+
+
+def test_designed_flips_train_through_the_written_out_jets():
+    """The derivative of a designed law's rate in its raw parameters: the written-out jets
+    against forward mode through ``angles_rad``."""
+    law = laws.DesignedFlips.from_flips(laws.get("2axis-16pos", dwell_s=12.0))
+    ts = jnp.asarray(np.linspace(1.0, 250.0, 300))
+    params, static = eqx.partition(law, laws.trainable(law))
+
+    def total(p, jets):
+        m = eqx.combine(p, static)
+        return jnp.sum(jax.vmap(lambda t: sum(jnp.sum(x * x) for x in jets(m, t)))(ts))
+
+    ours = jax.grad(total)(params, lambda m, t: m.angle_jets(t))
+    ref = jax.grad(total)(params, _forward_mode_jets)
+    for a, b in zip(jax.tree.leaves(ours), jax.tree.leaves(ref)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-10)
+
+
+def test_a_sequence_at_the_move_under_way_is_the_sum_over_every_move():
+    """``sequence_jets`` looks up the one move under way; summing every move's profile (done
+    moves give their angle, waiting ones nothing) gives the same, at slot ends too."""
+    from rotopt.laws.profile import move_duration_s, move_jets, sequence_jets
+
+    rng = np.random.default_rng(3)
+    n, n_axes = 7, 2
+    onehot = np.eye(n_axes)[rng.integers(0, n_axes, n)]
+    deltas = rng.uniform(-3.0, 3.0, n)
+    rate, ramp, dwell = 0.15, 2.0, rng.uniform(1.0, 9.0, n)
+    slot = dwell + np.asarray(move_duration_s(deltas, rate, ramp))
+    ends = np.cumsum(slot)
+    ts = np.concatenate([rng.uniform(0.0, 3.0 * ends[-1], 300), ends, ends[-1] + ends, [0.0]])
+    got = jax.vmap(lambda t: sequence_jets(t, jnp.asarray(onehot), jnp.asarray(deltas), rate, ramp,
+                                           jnp.asarray(dwell), n_axes))(jnp.asarray(ts))  # fmt: skip
+    for i, t in enumerate(ts):
+        cycles = math.floor(t / ends[-1])
+        t_in = t - cycles * ends[-1]
+        per_move = [np.asarray(x) for x in move_jets(t_in - (ends - slot + dwell), deltas, rate, ramp)]
+        want = [cycles * deltas @ onehot + per_move[0] @ onehot, per_move[1] @ onehot, per_move[2] @ onehot]
+        for k in range(3):
+            np.testing.assert_allclose(np.asarray(got[k][i]), want[k], atol=1e-11)
+
+
+def test_chain_kinematics_match_forward_mode_on_tilted_axes():
+    """omega and its derivative written out, against vee(C^T dC/dt) by forward mode, for a
+    three-gimbal chain with tilted axes and every gimbal moving."""
+    rng = np.random.default_rng(5)
+    vecs = rng.normal(size=(3, 3))
+    vecs = jnp.asarray(vecs / np.linalg.norm(vecs, axis=1, keepdims=True))
+    coef = jnp.asarray(rng.normal(size=(3, 3)))  # theta_k(t) = c0 + c1 t + c2 t^2
+
+    def theta(t):
+        return coef[:, 0] + coef[:, 1] * t + coef[:, 2] * t * t
+
+    def omega_fm(t):
+        c, c_dot = jax.jvp(lambda tt: laws.chain_dcm(vecs, theta(tt)), (t,), (1.0,))
+        m = c.T @ c_dot
+        return jnp.stack([m[2, 1], m[0, 2], m[1, 0]])
+
+    for t in (0.0, 0.37, 1.9):
+        t = jnp.asarray(t)
+        rates = coef[:, 1] + 2.0 * coef[:, 2] * t
+        c, w, w_dot = laws.chain_kinematics(vecs, theta(t), rates, 2.0 * coef[:, 2])
+        w_ref, w_dot_ref = jax.jvp(omega_fm, (t,), (1.0,))
+        np.testing.assert_allclose(np.asarray(c), np.asarray(laws.chain_dcm(vecs, theta(t))), atol=1e-15)
+        np.testing.assert_allclose(np.asarray(w), np.asarray(w_ref), atol=1e-13)
+        np.testing.assert_allclose(np.asarray(w_dot), np.asarray(w_dot_ref), atol=1e-12)

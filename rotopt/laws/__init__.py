@@ -1,6 +1,6 @@
 """Rotation laws: the gimbal contract, the law families and the classic library."""
 
-from rotopt.laws.base import AbstractRotationLaw, GimbalState, chain_dcm, chain_rate_s, timing_s
+from rotopt.laws.base import AbstractRotationLaw, GimbalState, chain_dcm, chain_kinematics, timing_s
 from rotopt.laws.continuous import ContinuousRotation
 from rotopt.laws.designable import AbstractDesignableLaw, DesignedFlips, FourierLaw, partition, trainable
 from rotopt.laws.fixed import NoRotation
@@ -23,7 +23,7 @@ __all__ = [
     "LimitsReport",
     "NoRotation",
     "chain_dcm",
-    "chain_rate_s",
+    "chain_kinematics",
     "compact",
     "defaults",
     "describe",

@@ -7,9 +7,10 @@ innermost gimbal. With zero angles ``s`` and ``b`` coincide, so
 
     C_s^b(t) = R_{a_1}(theta_1) R_{a_2}(theta_2) ... R_{a_k}(theta_k).
 
-Everything the navigation error model needs follows from ``theta(t)``: the gimbal rate
-``omega_bs^s`` and its derivative come from forward-mode differentiation in time, so a law
-only has to be a smooth function of ``t`` and of its parameters.
+Everything the navigation error model needs follows from ``theta(t)`` and its first two time
+derivatives (:meth:`AbstractRotationLaw.angle_jets`: forward-mode differentiation in time unless
+a law writes them out), through the chain (:func:`chain_kinematics`), so a law only has to be a
+smooth function of ``t`` and of its parameters.
 """
 
 import abc
@@ -59,16 +60,30 @@ def chain_dcm(axes, angles_rad):
     return c
 
 
-def chain_rate_s(axes, angles_rad, rates_rps):
-    """Gimbal rate ``omega_bs^s`` of a chain from its angles and angle rates, rad/s."""
+def chain_kinematics(axes, angles_rad, rates_rps, accels_rps2):
+    """``C_s^b``, ``omega_bs^s`` (rad/s) and its time derivative in ``s`` (rad/s^2) of a chain
+    (outermost first) from its angles, angle rates and angle accelerations.
+
+    Walking in from the sensor, ``u_k`` is gimbal ``k``'s axis in ``s`` axes and ``w_k = u_k
+    theta_k'`` its rate, so ``omega = sum_k w_k``. Seen from ``s``, ``u_k`` is fixed in a frame
+    that turns at ``-sum_{m>k} w_m`` (the gimbals inside it), so
+    ``omega' = sum_k (u_k theta_k'' - (sum_{m>k} w_m) x w_k)``.
+    """
     vecs = axis_vectors(axes) if isinstance(axes, tuple) else axes
+    turns = [exp_so3(vecs[k] * angles_rad[k]) for k in range(vecs.shape[0])]
+    c_sb = jnp.eye(3)
+    for r in turns:
+        c_sb = c_sb @ r
     omega = jnp.zeros(3)
-    # Walk from the innermost gimbal outwards, carrying the DCM from that gimbal to s.
-    c_to_s = jnp.eye(3)
+    omega_dot = jnp.zeros(3)
+    c_to_s = jnp.eye(3)  # from the frame of the gimbal that carries axis k to s
     for k in reversed(range(vecs.shape[0])):
-        omega = omega + c_to_s @ vecs[k] * rates_rps[k]
-        c_to_s = c_to_s @ exp_so3(vecs[k] * angles_rad[k]).T
-    return omega
+        u = c_to_s @ vecs[k]
+        w = u * rates_rps[k]
+        omega_dot = omega_dot + u * accels_rps2[k] - jnp.cross(omega, w)
+        omega = omega + w
+        c_to_s = c_to_s @ turns[k].T
+    return c_sb, omega, omega_dot
 
 
 class AbstractRotationLaw(eqx.Module):
@@ -108,18 +123,26 @@ class AbstractRotationLaw(eqx.Module):
         """Unit vectors ``(n_axes, 3)`` of the gimbal axes (nominal: basis axes)."""
         return axis_vectors(self.axes)
 
-    def _rate(self, t):
-        theta, theta_dot = jax.jvp(self.angles_rad, (t,), (jnp.ones_like(t),))
-        return chain_rate_s(self.axis_vectors(), theta, theta_dot)
+    def angle_jets(self, t):
+        """Gimbal angles (rad), their rates (rad/s) and accelerations (rad/s^2) at ``t`` (s),
+        each ``(len(axes),)``. By default forward-mode differentiation of :meth:`angles_rad`;
+        a law that can write them out overrides it (the engines ask at every RK4 stage)."""
+        one = jnp.ones_like(t)
+
+        def with_rate(tt):
+            return jax.jvp(self.angles_rad, (tt,), (one,))
+
+        (theta, theta_dot), (_, theta_ddot) = jax.jvp(with_rate, (t,), (one,))
+        return theta, theta_dot, theta_ddot
 
     def __call__(self, t: Float[ArrayLike, ""]) -> GimbalState:
         t = jnp.asarray(t, dtype=float)
-        theta = self.angles_rad(t)
         if not self.axes:
             zero = jnp.zeros(3)
-            return GimbalState(theta, jnp.eye(3), zero, zero)
-        omega, omega_dot = jax.jvp(self._rate, (t,), (jnp.ones_like(t),))
-        return GimbalState(theta, chain_dcm(self.axis_vectors(), theta), omega, omega_dot)
+            return GimbalState(self.angles_rad(t), jnp.eye(3), zero, zero)
+        theta, theta_dot, theta_ddot = self.angle_jets(t)
+        c_sb, omega, omega_dot = chain_kinematics(self.axis_vectors(), theta, theta_dot, theta_ddot)
+        return GimbalState(theta, c_sb, omega, omega_dot)
 
 
 def check_axes(axes: tuple[str, ...]) -> tuple[str, ...]:
@@ -153,6 +176,9 @@ class MisalignedGimbals(AbstractRotationLaw):
 
     def angles_rad(self, t):
         return self.law.angles_rad(t)
+
+    def angle_jets(self, t):
+        return self.law.angle_jets(t)
 
     @property
     def period_s(self):

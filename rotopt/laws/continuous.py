@@ -6,7 +6,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from rotopt.laws.base import AbstractRotationLaw, check_axes
-from rotopt.laws.profile import ramp_integral, sequence_angles_rad
+from rotopt.laws.profile import ramp_integral, sequence_jets, unit_step, unit_step_slope
 
 
 class ContinuousRotation(AbstractRotationLaw):
@@ -44,13 +44,21 @@ class ContinuousRotation(AbstractRotationLaw):
     def _one_axis(self, t, rate):
         if not self.reversal:
             # The first half of a move that never ends: smooth in the rate, also at rate 0.
-            return rate * self.ramp_s * ramp_integral(t / self.ramp_s)
+            u = t / self.ramp_s
+            return (
+                rate * self.ramp_s * ramp_integral(u),
+                rate * unit_step(u),
+                rate / self.ramp_s * unit_step_slope(u),
+            )
         speed = jnp.abs(rate)
         deltas = jnp.sign(rate) * jnp.stack([self.turn_rad, -self.turn_rad])
         onehot = jnp.ones((2, 1))
-        return sequence_angles_rad(t, onehot, deltas, speed, self.ramp_s, 0.0, 1)[0]
+        return tuple(j[0] for j in sequence_jets(t, onehot, deltas, speed, self.ramp_s, 0.0, 1))
 
     def angles_rad(self, t):
+        return self.angle_jets(t)[0]
+
+    def angle_jets(self, t):
         return jax.vmap(self._one_axis, in_axes=(None, 0))(t, self.rate_rps)
 
     @property

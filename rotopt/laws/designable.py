@@ -196,6 +196,9 @@ class DesignedFlips(AbstractDesignableLaw):
     def angles_rad(self, t):
         return self.to_flips().angles_rad(t)
 
+    def angle_jets(self, t):
+        return self.to_flips().angle_jets(t)
+
     @property
     def period_s(self):
         return self.to_flips().period_s

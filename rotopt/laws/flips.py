@@ -12,7 +12,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from rotopt.laws.base import AbstractRotationLaw, check_axes
-from rotopt.laws.profile import move_duration_s, sequence_angles_rad
+from rotopt.laws.profile import move_duration_s, sequence_jets
 
 
 class FlipSequence(AbstractRotationLaw):
@@ -53,7 +53,10 @@ class FlipSequence(AbstractRotationLaw):
         return jnp.asarray(np.eye(len(self.axes))[list(self.step_axes)])
 
     def angles_rad(self, t):
-        return sequence_angles_rad(
+        return self.angle_jets(t)[0]
+
+    def angle_jets(self, t):
+        return sequence_jets(
             t,
             self._onehot,
             self.step_angles_rad,
