@@ -53,8 +53,27 @@ def _d_dt(fn, t):
     return jax.jvp(fn, (t,), (jnp.ones_like(t),))
 
 
-def kinematics(motion, law, t, lat_rad, h_m) -> Kinematics:
-    """True kinematics at time ``t`` (s) for the given true latitude (rad) and height (m)."""
+class BodyKinematics(eqx.Module):
+    """The vehicle's part of :class:`Kinematics` at one time, before the gimbals (units in
+    names): the navigation-frame quantities and the body's true ``omega_ib^b`` and ``f^b`` with
+    their derivatives."""
+
+    lat_rad: jax.Array
+    h_m: jax.Array
+    v_n_mps: jax.Array
+    f_n_mps2: jax.Array
+    C_bn: jax.Array
+    w_ie_n_rps: jax.Array
+    w_en_n_rps: jax.Array
+    w_ib_b_rps: jax.Array
+    wdot_ib_b_rps2: jax.Array
+    f_b_mps2: jax.Array
+    fdot_b_mps3: jax.Array
+    g_up_gradient_ps2: jax.Array
+
+
+def body_kinematics(motion, t, lat_rad, h_m) -> BodyKinematics:
+    """The vehicle's kinematics at time ``t`` (s) for the given true latitude (rad) and height (m)."""
     t = jnp.asarray(t, dtype=float)
 
     def acceleration(tt):
@@ -77,34 +96,52 @@ def kinematics(motion, law, t, lat_rad, h_m) -> Kinematics:
     g_grad = -jax.grad(earth.gravity_mps2, argnums=1)(lat_rad, h_m)
 
     w_in_b = C_bn.T @ (w_ie + w_en)
-    w_ib_b = w_nb_b + w_in_b
-    wdot_ib_b = wdot_nb_b - jnp.cross(w_nb_b, w_in_b)
     f_b = C_bn.T @ f_n
-    fdot_b = C_bn.T @ jerk_n - jnp.cross(w_nb_b, f_b)
-
-    g = law(t)
-    C_bs = g.C_sb.T
-    w_bs = g.omega_bs_s_rps
-    omega_s = C_bs @ w_ib_b + w_bs
-    omegadot_s = C_bs @ wdot_ib_b - jnp.cross(w_bs, C_bs @ w_ib_b) + g.omegadot_bs_s_rps2
-    f_s = C_bs @ f_b
-    fdot_s = C_bs @ fdot_b - jnp.cross(w_bs, f_s)
-    return Kinematics(
+    return BodyKinematics(
         lat_rad=lat_rad,
         h_m=h_m,
         v_n_mps=v_n,
         f_n_mps2=f_n,
         C_bn=C_bn,
-        C_sb=g.C_sb,
-        C_sn=C_bn @ g.C_sb,
         w_ie_n_rps=w_ie,
         w_en_n_rps=w_en,
-        omega_s_rps=omega_s,
-        omegadot_s_rps2=omegadot_s,
-        f_s_mps2=f_s,
-        fdot_s_mps3=fdot_s,
+        w_ib_b_rps=w_nb_b + w_in_b,
+        wdot_ib_b_rps2=wdot_nb_b - jnp.cross(w_nb_b, w_in_b),
+        f_b_mps2=f_b,
+        fdot_b_mps3=C_bn.T @ jerk_n - jnp.cross(w_nb_b, f_b),
         g_up_gradient_ps2=g_grad,
     )
+
+
+def sensor_kinematics(body: BodyKinematics, g) -> Kinematics:
+    """:class:`Kinematics` of the sensor frame carried by the gimbal state ``g``
+    (:class:`rotopt.laws.base.GimbalState`) on a body whose kinematics are ``body``."""
+    C_bs = g.C_sb.T
+    w_bs = g.omega_bs_s_rps
+    w_ib_s = C_bs @ body.w_ib_b_rps
+    f_s = C_bs @ body.f_b_mps2
+    return Kinematics(
+        lat_rad=body.lat_rad,
+        h_m=body.h_m,
+        v_n_mps=body.v_n_mps,
+        f_n_mps2=body.f_n_mps2,
+        C_bn=body.C_bn,
+        C_sb=g.C_sb,
+        C_sn=body.C_bn @ g.C_sb,
+        w_ie_n_rps=body.w_ie_n_rps,
+        w_en_n_rps=body.w_en_n_rps,
+        omega_s_rps=w_ib_s + w_bs,
+        omegadot_s_rps2=C_bs @ body.wdot_ib_b_rps2 - jnp.cross(w_bs, w_ib_s) + g.omegadot_bs_s_rps2,
+        f_s_mps2=f_s,
+        fdot_s_mps3=C_bs @ body.fdot_b_mps3 - jnp.cross(w_bs, f_s),
+        g_up_gradient_ps2=body.g_up_gradient_ps2,
+    )
+
+
+def kinematics(motion, law, t, lat_rad, h_m) -> Kinematics:
+    """True kinematics at time ``t`` (s) for the given true latitude (rad) and height (m)."""
+    t = jnp.asarray(t, dtype=float)
+    return sensor_kinematics(body_kinematics(motion, t, lat_rad, h_m), law(t))
 
 
 def position_rate(lat_rad, h_m, v_n_mps):
@@ -170,6 +207,13 @@ def grid_kinematics(motion, law, pos0, k0, n, dt):
     frac = jnp.array(STAGE_FRACTIONS)
     t = (k0 + jnp.arange(n)).astype(float) * dt
     ts = t[:, None] + frac[None, :] * dt
+    point_t = jnp.concatenate([ts[:, :2].reshape(-1), ts[-1:, 2]])
+    if motion.fixed_base:
+        # The vehicle's part is the same at every time and the position does not move: the body
+        # kinematics once, the gimbals at every point.
+        body = body_kinematics(motion, t[0], pos0[0], pos0[2])
+        kin = jax.vmap(lambda tt: sensor_kinematics(body, law(tt)))(point_t)
+        return kin, jnp.broadcast_to(pos0, (n, 3))
     v = jax.vmap(jax.vmap(motion.velocity_enu_mps))(ts)
 
     def advance(pos, v_stages):
@@ -177,7 +221,6 @@ def grid_kinematics(motion, law, pos0, k0, n, dt):
         return pos_next, (stage_pos[1], pos_next)
 
     _, (mid_pos, pos_after) = jax.lax.scan(advance, pos0, v)
-    point_t = jnp.concatenate([ts[:, :2].reshape(-1), ts[-1:, 2]])
     point_pos = jnp.concatenate(
         [jnp.stack([jnp.concatenate([pos0[None], pos_after[:-1]]), mid_pos], axis=1).reshape(-1, 3),
          pos_after[-1:]]

@@ -29,8 +29,9 @@ class AbstractMotion(eqx.Module):
     lon_rad: eqx.AbstractVar[jnp.ndarray]
     h_m: eqx.AbstractVar[jnp.ndarray]
     fixed_base: ClassVar[bool] = False
-    """True where position, velocity and specific force in ENU never change (a fixed base): the
-    error model's system matrix is then the same at every time, which the engines use."""
+    """True where position, velocity, attitude and specific force never change (a fixed base):
+    the vehicle's kinematics and the error model's system matrix are then the same at every
+    time, which the engines use."""
 
     @abc.abstractmethod
     def velocity_enu_mps(self, t):
