@@ -10,7 +10,7 @@ issue's design limits, which are also what the library's flips use: 10 deg/s pea
 without a cycle) and reports each limit met or violated with its worst value;
 :meth:`GimbalLimits.penalty` is a smooth, jit-able measure of the violations for a search.
 Rates and accelerations are those of the gimbal angles, ``d theta_k / dt`` and
-``d^2 theta_k / dt^2``, from forward-mode differentiation of the law in time.
+``d^2 theta_k / dt^2``, the law's :meth:`~rotopt.laws.base.AbstractRotationLaw.angle_jets`.
 """
 
 import dataclasses
@@ -76,17 +76,9 @@ class LimitsReport:
         return "\n".join(lines)
 
 
-def _angle_derivatives(law, t):
-    def rate(s):
-        return jax.jvp(law.angles_rad, (s,), (jnp.ones_like(s),))[1]
-
-    theta, theta_dot = jax.jvp(law.angles_rad, (t,), (jnp.ones_like(t),))
-    return theta, theta_dot, jax.jvp(rate, (t,), (jnp.ones_like(t),))[1]
-
-
 @eqx.filter_jit
 def _on_grid(law, ts):
-    return jax.vmap(_angle_derivatives, in_axes=(None, 0))(law, ts)
+    return jax.vmap(law.angle_jets)(ts)
 
 
 class GimbalLimits(eqx.Module):
@@ -209,7 +201,7 @@ class GimbalLimits(eqx.Module):
             horizon_s = 3600.0
         span = period if horizon_s is None else jnp.asarray(float(horizon_s))
         ts = jnp.linspace(0.0, 1.0, n_samples) * span
-        theta, rate, accel = jax.vmap(_angle_derivatives, in_axes=(None, 0))(law, ts)
+        theta, rate, accel = jax.vmap(law.angle_jets)(ts)
         relu2 = lambda x: jnp.maximum(x, 0.0) ** 2  # noqa: E731
         total = jnp.mean(relu2(jnp.abs(rate) / (self.max_rate_dps * DEG) - 1.0))
         total += jnp.mean(relu2(jnp.abs(accel) / (self.max_accel_dps2 * DEG) - 1.0))
