@@ -97,9 +97,9 @@ P_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 S_IMU = np.diag([1.0, -1.0, -1.0])
 
 CASES = (
-    "propagate", "propagate_gradient", "covariance", "covariance_gradient", "filter", "filter_gradient",
-    "batch", "batch_single", "simulate", "numpy_propagate", "numpy_covariance", "pyins_propagate_errors",
-    "mechanize", "pyins_integrator", "pyins_kernel",
+    "law", "propagate", "propagate_gradient", "covariance", "covariance_gradient", "filter",
+    "filter_gradient", "batch", "batch_single", "simulate", "numpy_propagate", "numpy_covariance",
+    "pyins_propagate_errors", "mechanize", "pyins_integrator", "pyins_kernel",
 )  # fmt: skip
 GRADIENT_CASES = ("propagate_gradient", "covariance_gradient", "filter_gradient")
 TARGETS = {
@@ -270,6 +270,20 @@ class Setup:
         return kalman.CalibrationModel(
             self.law, self.base, self.prior, fields=kalman.STANDARD, reference=reference
         )
+
+
+def case_law(s: Setup, repeats: int) -> dict:
+    """The gimbal states (``jax.vmap(law)``) on every RK4 stage point of ``propagate``'s grid:
+    what the engines ask of the law."""
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    n = 2 * round(s.h["long_s"] / PROPAGATE_DT_S) + 1
+    ts = jnp.arange(n, dtype=float) * (0.5 * PROPAGATE_DT_S)
+    states = eqx.filter_jit(lambda law, t: jax.vmap(law)(t))
+    m, _ = timed(lambda: states(s.law, ts), repeats)
+    return _rate(m, n, "stage points")
 
 
 def case_propagate(s: Setup, repeats: int) -> dict:
@@ -600,6 +614,7 @@ def case_mechanize(s: Setup, repeats: int) -> dict:
 
 CASE_FUNCTIONS = {name: globals()[f"case_{name}"] for name in CASES}
 DESCRIPTIONS = {
+    "law": "the law's gimbal states on propagate's stage points",
     "propagate": "rotopt.propagate, 10 Hz",
     "propagate_gradient": "its gradient in the law's parameters",
     "covariance": "rotopt.covariance, navigation grade, 1 s, every term",
