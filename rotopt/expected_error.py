@@ -13,7 +13,12 @@ import numpy as np
 
 from rotopt import noise, states
 from rotopt.coefficients import DETERMINISTIC, size
-from rotopt.error_dynamics import error_matrix, forcing_matrix, noise_input_matrix, position_error_enu_m
+from rotopt.error_dynamics import (
+    error_matrix_stages,
+    forcing_matrix,
+    noise_input_matrix,
+    position_error_enu_m,
+)
 from rotopt.imu import ImuPrior, to_vector
 from rotopt.integrate import (
     MAX_BLOCK_STEPS,
@@ -88,33 +93,38 @@ def _bias_transition(f, b, decay, dt):
     return x, d
 
 
-def _bias_lyapunov(p, m, x, d, qd):
-    """One step ``P <- M_aug P M_aug^T + Q_d`` on the blocks ``(xx, xb, bb)``."""
-    xx, xb, bb = p
-    mxb_xt = (m @ xb) @ x.T
-    xx = m @ xx @ m.T + mxb_xt + mxb_xt.T + scale_columns(x, bb) @ x.T + qd[0]
-    xb = scale_columns(m @ xb + scale_columns(x, bb), d) + qd[1]
-    return 0.5 * (xx + xx.T), xb, d**2 * bb + qd[2]
-
-
 # --- one step as a map ---------------------------------------------------------------------------
 # A step of the covariance kernel is the tuple ``(M, m, Q_w, gm, rw)``: the sensitivities go
 # ``S <- M S + m``, the white-noise covariance ``P <- M P M^T + Q_w``, and each bias process
 # ``(M, X, d, Q)`` of the augmented transition ``T = [[M, X], [0, diag(d)]]`` goes ``P <- T P T^T +
-# Q`` on the blocks (``gm``, ``rw``: ``(X, d, Q_xx, Q_xb, q_bb)``).
+# Q`` on the blocks (``gm``, ``rw``: ``(X, d, Q_xx, Q_xb, q_bb)``):
+#
+#     P_xx <- M P_xx M^T + Z X^T + X Z^T + Q_xx,   Z = M P_xb + X diag(p_bb) / 2
+#     P_xb <- (M P_xb + X diag(p_bb)) diag(d) + Q_xb,   p_bb <- d^2 p_bb + q_bb
+#
+# Every block is multiplied by ``M`` on the left, so one product ``M [S | P_w | P_xx | P_xb ...]``
+# does them all, and one more ``[P_w; P_xx ...] M^T`` the right-hand side: a step is three small
+# products instead of eight, which is what a sequential step on a CPU pays for.
 
 
 def _step(c, step):
     """The covariance state ``c = (S, P_w, p_gm[, p_rw])`` after one step (the rate random walk
-    channel only where the prior has one)."""
+    channel only where the prior has one; each bias channel ``p = (P_xx, P_xb, p_bb)``)."""
     sens, p_white, *p_bias = c
     mn, mc, qw, *bias = step
-    p_white = mn @ p_white @ mn.T + qw
-    return (
-        mn @ sens + mc,
-        0.5 * (p_white + p_white.T),
-        *(_bias_lyapunov(p, mn, b[0], b[1], b[2:]) for p, b in zip(p_bias, bias, strict=True)),
-    )
+    n, p = p_white.shape[0], sens.shape[1]
+    left = mn @ jnp.concatenate([sens, p_white, *(a for pb in p_bias for a in pb[:2])], axis=1)
+    chunks = jnp.split(left, np.cumsum([p, n] + [n, 6] * len(p_bias))[:-1], axis=1)
+    sens, m_white, m_bias = chunks[0] + mc, chunks[1], chunks[2:]
+    squares = jnp.concatenate([m_white, *m_bias[0::2]], axis=0) @ mn.T
+    out = [sens, 0.5 * (squares[:n] + squares[:n].T) + qw]
+    channels = zip(p_bias, m_bias[1::2], bias, strict=True)
+    for i, ((_, _, bb), m_xb, (x, d, q_xx, q_xb, q_bb)) in enumerate(channels):
+        z_xt = (2.0 * m_xb + scale_columns(x, bb)) @ x.T  # 2 Z X^T: xx + xx^T below halves it
+        xx = squares[n * (i + 1) : n * (i + 2)] + z_xt
+        xb = scale_columns(m_xb + scale_columns(x, bb), d)
+        out.append((0.5 * (xx + xx.T) + q_xx, xb + q_xb, d**2 * bb + q_bb))
+    return tuple(out)
 
 
 def has_rate_random_walk(prior: ImuPrior) -> bool | None:
@@ -139,16 +149,17 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
     decay_gm, decay_rw, q_gm, q_rw = -1.0 / tau, jnp.zeros(6), 2.0 * sigma**2 / tau, rrw**2
 
     def per_kin(kin):
-        return error_matrix(kin), noise_input_matrix(kin, mask), forcing_matrix(clean, DETERMINISTIC, kin)
+        return noise_input_matrix(kin, mask), forcing_matrix(clean, DETERMINISTIC, kin) * mask[:, None]
 
     per_point = jax.vmap(per_kin)
 
     def step_maps(kin):
-        """The maps ``(n, ...)`` of the steps whose ``2n + 1`` points are ``kin``."""
-        f, b, b_coef = stages(per_point(kin))
-        rows = mask[None, None, :, None]
-        f, b_coef = f * rows, b_coef * rows
-        n_steps = f.shape[0]
+        """The transition ``M`` (``(9, 9)`` on a fixed base, the same for every step; else
+        ``(n, 9, 9)``) and the other maps ``(n, ...)`` of the steps whose ``2n + 1`` points are
+        ``kin``."""
+        f = error_matrix_stages(kin, mask, motion.fixed_base)
+        b, b_coef = stages(per_point(kin))
+        n_steps = b.shape[0]
         m_nav, m_coef = rk4_affine(f, b_coef, dt)
         qd_white = rk4_lyapunov_forcing(f, scale_columns(b, white**2) @ jnp.swapaxes(b, -1, -2), dt)
         bias = []
@@ -156,15 +167,21 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
             x, d = _bias_transition(f, b, decay, dt)
             *qd, bb = rk4_lyapunov_forcing_blocks(f, b, decay, q, dt)  # d, bb: the same every step
             bias.append((x, jnp.broadcast_to(d, (n_steps, 6)), *qd, jnp.broadcast_to(bb, (n_steps, 6))))
-        return (m_nav, m_coef, qd_white, *bias)
+        return m_nav, (m_coef, qd_white, *bias)
 
     def block(carry, k0, n_steps, keep):
         pos, *c = carry
         kin, pos_after = grid_kinematics(motion, law, pos, k0, n_steps, dt)
-        maps = step_maps(kin)
+        m_nav, maps = step_maps(kin)
+        if m_nav.ndim == 2:  # fixed base: one transition for every step, not scanned over
+
+            def step(c, s):
+                return _step(c, (m_nav, *s))
+        else:
+            maps, step = (m_nav, *maps), _step
 
         def interval(c, maps):
-            return jax.lax.scan(lambda c, s: (_step(c, s), None), c, maps)[0]
+            return jax.lax.scan(lambda c, s: (step(c, s), None), c, maps)[0]
 
         # Blocks hold whole save intervals (``keep``: the last step of each) or part of one; the
         # state is saved at the end of each interval only.

@@ -87,6 +87,26 @@ def time_grid(duration_s, dt_s, save_dt_s=None):
     return n_saves, save_every
 
 
+def rk4_weights(f_stages, dt):
+    """``(W0, W1)`` ``(..., n, n)``: one RK4 step of ``x' = F x + u`` is
+    ``dt/6 (W0 u_0 + W1 u_1 + u_2)`` in the forcing at the stage times.
+
+    Expanding the stages ``l1 = u_0``, ``l2 = u_1 + dt/2 F_1 l1``, ``l3 = u_1 + dt/2 F_1 l2``,
+    ``l4 = u_2 + dt F_2 l3`` in ``l1 + 2 l2 + 2 l3 + l4``::
+
+        W0 = I + dt F_1 + dt^2/2 F_1^2 + dt^3/4 F_2 F_1^2,   W1 = 4 I + dt (F_1 + F_2) + dt^2/2 F_2 F_1
+
+    (``F_0`` enters only through ``u_0 = F_0 x``). Three ``n x n`` products, after which the
+    step costs two products with the forcing instead of three, and no intermediate stages.
+    """
+    f1, f2 = f_stages[..., 1, :, :], f_stages[..., 2, :, :]
+    eye = jnp.broadcast_to(jnp.eye(f_stages.shape[-1]), f1.shape)
+    f1f1, f2f1 = f1 @ f1, f2 @ f1
+    w0 = eye + dt * f1 + (0.5 * dt**2) * f1f1 + (0.25 * dt**3) * (f2f1 @ f1)
+    w1 = 4.0 * eye + dt * (f1 + f2) + (0.5 * dt**2) * f2f1
+    return w0, w1
+
+
 def rk4_affine(f_stages, u_stages, dt):
     """One RK4 step of ``x' = F x + u`` as the affine map ``x_next = M x + m``.
 
@@ -99,23 +119,16 @@ def rk4_affine(f_stages, u_stages, dt):
 
     Returns:
         ``(M, m)``: ``(..., n, n)`` and ``(..., n, p)`` (``m`` is ``None`` without forcing).
-        Applied to ``x`` they give exactly (up to rounding) :func:`rk4_step` on the same system.
+        Applied to ``x`` they give (up to rounding) :func:`rk4_step` on the same system: both
+        are ``dt/6 (W0 u_0 + W1 u_1 + u_2)`` of :func:`rk4_weights`, ``M`` with ``u = F`` plus ``I``.
     """
-    f0, f1, f2 = f_stages[..., 0, :, :], f_stages[..., 1, :, :], f_stages[..., 2, :, :]
-    eye = jnp.broadcast_to(jnp.eye(f_stages.shape[-1]), f0.shape)
-    k1 = f0
-    k2 = f1 + 0.5 * dt * (f1 @ k1)
-    k3 = f1 + 0.5 * dt * (f1 @ k2)
-    k4 = f2 + dt * (f2 @ k3)
-    m_mat = eye + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    if u_stages is None:
-        return m_mat, None
-    u0, u1, u2 = u_stages[..., 0, :, :], u_stages[..., 1, :, :], u_stages[..., 2, :, :]
-    l1 = u0
-    l2 = u1 + 0.5 * dt * (f1 @ l1)
-    l3 = u1 + 0.5 * dt * (f1 @ l2)
-    l4 = u2 + dt * (f2 @ l3)
-    return m_mat, dt / 6.0 * (l1 + 2.0 * l2 + 2.0 * l3 + l4)
+    w0, w1 = rk4_weights(f_stages, dt)
+
+    def weighted(u):
+        return dt / 6.0 * (w0 @ u[..., 0, :, :] + w1 @ u[..., 1, :, :] + u[..., 2, :, :])
+
+    m_mat = jnp.broadcast_to(jnp.eye(f_stages.shape[-1]), w0.shape) + weighted(f_stages)
+    return m_mat, None if u_stages is None else weighted(u_stages)
 
 
 def rk4_lyapunov_forcing(a_stages, q_stages, dt):
@@ -157,7 +170,7 @@ def rk4_lyapunov_forcing_blocks(f, b, decay, q, dt, q_nav=None):
         f: ``(..., 3, n, n)``, ``b``: ``(..., 3, n, m)``, ``q_nav``: ``(..., 3, n, n)`` at the
             stage times; ``decay``, ``q``: ``(m,)``; ``dt``: step, s.
     """
-    zero_xx = jnp.zeros(f.shape[:-3] + f.shape[-2:])
+    zero_xx = jnp.zeros(b.shape[:-3] + f.shape[-2:])  # ``f`` may lack the step axis ``b`` has
     k = (zero_xx if q_nav is None else q_nav[..., 0, :, :], jnp.zeros(b.shape[:-3] + b.shape[-2:]), q)
     total = k
     for h, stage, weight in ((0.5 * dt, 1, 2.0), (0.5 * dt, 1, 2.0), (dt, 2, 1.0)):

@@ -16,7 +16,12 @@ import jax
 import jax.numpy as jnp
 
 from rotopt import states
-from rotopt.error_dynamics import error_matrix, noise_input_matrix, position_error_enu_m, sensor_forcing
+from rotopt.error_dynamics import (
+    error_matrix_stages,
+    noise_input_matrix,
+    position_error_enu_m,
+    sensor_forcing,
+)
 from rotopt.imu import ImuErrors
 from rotopt.integrate import MAX_BLOCK_STEPS, check_block_steps, rk4_affine, scan_grid, time_grid
 from rotopt.kinematics import grid_kinematics, stages
@@ -100,11 +105,7 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical, 
         u = stages(forcing(errors, kin)) * mask[None, None, :]
         if key is not None:  # the noise sample is held over its step, end point included
             u = u + (stages(noise_input(kin, mask)) @ held[:, None, :, None])[..., 0]
-        if motion.fixed_base:  # F is the same at every point: one transition M for every step
-            f = error_matrix(jax.tree.map(lambda a: a[0], kin)) * mask[:, None]
-            f = jnp.broadcast_to(f, (3, *f.shape))  # the three stages, no step axis
-        else:
-            f = stages(jax.vmap(error_matrix)(kin)) * mask[None, None, :, None]
+        f = error_matrix_stages(kin, mask, motion.fixed_base)
         m_mat, m_vec = rk4_affine(f, u[..., None], dt)  # on a fixed base M is one (9, 9), not per step
         per_step = m_mat.ndim == 3
 
