@@ -109,19 +109,21 @@ def _bias_transition(f, b, decay, dt):
 
 def _step(c, step):
     """The covariance state ``c = (S, P_w, p_gm[, p_rw])`` after one step (the rate random walk
-    channel only where the prior has one; each bias channel ``p = (P_xx, P_xb, p_bb)``)."""
+    channel only where the prior has one; each bias channel ``p = (P_xx, P_xb, p_bb)``; ``P_w``
+    ``None`` where the white noise runs in the Gauss-Markov channel, its forcing ``Q_w`` too)."""
     sens, p_white, *p_bias = c
     mn, mc, qw, *bias = step
-    n, p = p_white.shape[0], sens.shape[1]
-    left = mn @ jnp.concatenate([sens, p_white, *(a for pb in p_bias for a in pb[:2])], axis=1)
-    chunks = jnp.split(left, np.cumsum([p, n] + [n, 6] * len(p_bias))[:-1], axis=1)
-    sens, m_white, m_bias = chunks[0] + mc, chunks[1], chunks[2:]
-    squares = jnp.concatenate([m_white, *m_bias[0::2]], axis=0) @ mn.T
-    out = [sens, 0.5 * (squares[:n] + squares[:n].T) + qw]
+    n, p = mn.shape[-1], sens.shape[1]
+    white = () if p_white is None else (p_white,)
+    left = mn @ jnp.concatenate([sens, *white, *(a for pb in p_bias for a in pb[:2])], axis=1)
+    chunks = jnp.split(left, np.cumsum([p, n][: 1 + len(white)] + [n, 6] * len(p_bias))[:-1], axis=1)
+    sens, m_white, m_bias = chunks[0] + mc, chunks[1 : 1 + len(white)], chunks[1 + len(white) :]
+    squares = jnp.concatenate([*m_white, *m_bias[0::2]], axis=0) @ mn.T
+    out = [sens, None if p_white is None else 0.5 * (squares[:n] + squares[:n].T) + qw]
     channels = zip(p_bias, m_bias[1::2], bias, strict=True)
-    for i, ((_, _, bb), m_xb, (x, d, q_xx, q_xb, q_bb)) in enumerate(channels):
+    for i, ((_, _, bb), m_xb, (x, d, q_xx, q_xb, q_bb)) in enumerate(channels, start=len(white)):
         z_xt = (2.0 * m_xb + scale_columns(x, bb)) @ x.T  # 2 Z X^T: xx + xx^T below halves it
-        xx = squares[n * (i + 1) : n * (i + 2)] + z_xt
+        xx = squares[n * i : n * (i + 1)] + z_xt
         xb = scale_columns(m_xb + scale_columns(x, bb), d)
         out.append((0.5 * (xx + xx.T) + q_xx, xb + q_xb, d**2 * bb + q_bb))
     return tuple(out)
@@ -161,11 +163,15 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
         b, b_coef = stages(per_point(kin))
         n_steps = b.shape[0]
         m_nav, m_coef = rk4_affine(f, b_coef, dt)
-        qd_white = rk4_lyapunov_forcing(f, scale_columns(b, white**2) @ jnp.swapaxes(b, -1, -2), dt)
+        q_white = scale_columns(b, white**2) @ jnp.swapaxes(b, -1, -2)
+        # Without the budget the white noise runs in the Gauss-Markov channel (the covariance is
+        # linear in the noise intensity, so the channel's navigation block is the sum of both).
+        qd_white = rk4_lyapunov_forcing(f, q_white, dt) if with_terms else None
         bias = []
-        for decay, q in ((decay_gm, q_gm), (decay_rw, q_rw))[: 2 if with_rrw else 1]:
+        for i, (decay, q) in enumerate(((decay_gm, q_gm), (decay_rw, q_rw))[: 2 if with_rrw else 1]):
             x, d = _bias_transition(f, b, decay, dt)
-            *qd, bb = rk4_lyapunov_forcing_blocks(f, b, decay, q, dt)  # d, bb: the same every step
+            q_nav = None if with_terms or i else q_white
+            *qd, bb = rk4_lyapunov_forcing_blocks(f, b, decay, q, dt, q_nav)  # d, bb: the same every step
             bias.append((x, jnp.broadcast_to(d, (n_steps, 6)), *qd, jnp.broadcast_to(bb, (n_steps, 6))))
         return m_nav, (m_coef, qd_white, *bias)
 
@@ -193,7 +199,8 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
 
     def _saved_noise(c):
         sens, p_white, p_gm, *p_rw = c
-        covs = (p_white, p_gm[0], p_rw[0][0] if with_rrw else jnp.zeros((n, n)))
+        zero = jnp.zeros((n, n))
+        covs = (zero if p_white is None else p_white, p_gm[0], p_rw[0][0] if with_rrw else zero)
         var = jnp.stack([jnp.diagonal(p) for p in covs])
         pos_cov = jnp.stack([p[states.POS, states.POS] for p in covs])
         return sens, var, pos_cov
@@ -202,7 +209,8 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
     zero_nav, zero_xb = jnp.zeros((n, n)), jnp.zeros((n, 6))
     p_gm0, p_rw0 = (zero_nav, zero_xb, sigma**2), (zero_nav, zero_xb, jnp.zeros(6))
     bias0 = (p_gm0, p_rw0) if with_rrw else (p_gm0,)
-    carry0 = (motion.initial_position, jnp.zeros((n, flat_sigma.size)), zero_nav, *bias0)
+    p_white0 = zero_nav if with_terms else None
+    carry0 = (motion.initial_position, jnp.zeros((n, flat_sigma.size)), p_white0, *bias0)
     (pos, sens, noise_var, noise_pos_cov), _ = scan_grid(
         block, carry0, n_saves, save_every, lambda c: (c[0],) + _saved_noise(c[1:]), block_steps
     )
@@ -280,8 +288,9 @@ def covariance(
     One jit-compiled kernel: ``covariance`` runs under ``jax.jit``, ``jax.vmap`` and
     ``jax.grad`` in the law's parameters and the prior (``duration_s``, ``dt_s``,
     ``save_dt_s``, ``vertical`` and ``terms`` are static). ``terms=False`` leaves
-    ``term_horizontal_rms_m`` empty, for objectives that want only the total. ``block_steps``:
-    as for :func:`rotopt.propagate` (smaller under ``jax.vmap`` over many laws).
+    ``term_horizontal_rms_m`` empty, for objectives that want only the total, and runs the white
+    noise in the Gauss-Markov channel (one channel fewer; the same totals to rounding).
+    ``block_steps``: as for :func:`rotopt.propagate` (smaller under ``jax.vmap`` over many laws).
     ``rate_random_walk`` (static): whether the rate random walk channel runs. A prior without
     one (every built-in grade) has a zero variance there from start to end, and skipping the
     channel saves a third of the kernel; ``None`` skips it where the prior's values are known

@@ -332,6 +332,34 @@ def test_noise_channel_equals_rk4_on_the_full_covariance_equation(law_name, mot)
     np.testing.assert_allclose(total, np.asarray(cov.horizontal_rms_m[-1]) ** 2, rtol=1e-12)
 
 
+@pytest.mark.parametrize(
+    ("mot", "rrw"), [(M, True), (motion.Ship(lat_deg=58.0, speed_kn=15.0, course_deg=30.0), False)]
+)
+def test_totals_without_the_budget_equal_the_budgeted_ones(mot, rrw):
+    """``terms=False`` runs the white noise inside the Gauss-Markov channel (one channel fewer):
+    the same totals as the budgeted run, where every source has its own channel, on a fixed base
+    and a ship, with and without the rate random walk channel."""
+    errors = rotopt.ImuErrors.from_datasheet(
+        gyro_bias_dph=0.01, accel_bias_ug=30.0, gyro_scale_ppm=5.0, gyro_arw_dpsh=0.0002,
+        accel_vrw_ug_per_sqrthz=3.0, gyro_bias_instability_dph=0.005, gyro_bias_tau_s=600.0,
+        accel_bias_instability_ug=20.0, gyro_rrw_dph_per_sqrth=0.01 if rrw else 0.0,
+    )  # fmt: skip
+    prior = rotopt.ImuPrior(name="mixed", std=errors)
+    kw = dict(duration_s=1800.0, dt_s=2.0, save_dt_s=600.0)
+    law = laws.get("2axis-8pos", dwell_s=60.0)
+    budgeted = rotopt.covariance(law, prior, mot, **kw)
+    total = rotopt.covariance(law, prior, mot, terms=False, **kw)
+    assert total.term_horizontal_rms_m == {}
+    # Every source counts at the horizon, so a source lost in the merge would show.
+    for term in ("white_noise", "bias_instability", "gyro_bias_rps") + (("rate_random_walk",) if rrw else ()):
+        assert float(budgeted.term_horizontal_rms_m[term][-1]) > 0.05 * float(budgeted.horizontal_rms_m[-1])
+    fields = ("horizontal_rms_m", "position_std_m", "velocity_std_mps", "attitude_std_rad",
+              "horizontal_cov_m2")
+    for field in fields:
+        np.testing.assert_allclose(np.asarray(getattr(total, field)), np.asarray(getattr(budgeted, field)),
+                                   rtol=1e-10, atol=1e-14, err_msg=field)  # fmt: skip
+
+
 def test_no_retrace_for_new_coefficient_values():
     law = laws.get("1axis-4pos", dwell_s=60.0)
     kw = dict(duration_s=600.0, dt_s=2.0, save_dt_s=60.0)
