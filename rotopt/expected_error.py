@@ -32,6 +32,7 @@ from rotopt.integrate import (
 )
 from rotopt.kinematics import grid_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
+from rotopt.laws.sampled import engine_law
 from rotopt.motion import AbstractMotion
 from rotopt.propagator import check_inputs
 from rotopt.states import Vertical, vertical_mask
@@ -55,6 +56,11 @@ class CovarianceResult(eqx.Module):
         term_horizontal_rms_m: dict, per deterministic coefficient field and per noise source
             of :data:`NOISE_TERMS`, its own ``(N,)`` RMS horizontal error (their squares add
             up to the total).
+        horizontal_sensitivity_m: ``(N, 2, p)`` East/North position error, m, per unit (SI) of
+            each deterministic coefficient, in the flat order of
+            ``rotopt.imu.to_vector(errors, rotopt.coefficients.DETERMINISTIC)``: the error of any
+            correlated combination ``d`` of coefficients is this times ``d``. With the budget
+            (``terms=True``) only, else ``None``.
     """
 
     t_s: jax.Array
@@ -64,6 +70,7 @@ class CovarianceResult(eqx.Module):
     horizontal_rms_m: jax.Array
     horizontal_cov_m2: jax.Array
     term_horizontal_rms_m: dict
+    horizontal_sensitivity_m: jax.Array | None
 
 
 # --- bias processes ---------------------------------------------------------------------------
@@ -216,9 +223,11 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
     )
     noise_var, noise_pos_cov = jnp.swapaxes(noise_var, 0, 1), jnp.swapaxes(noise_pos_cov, 0, 1)  # (S, N, ...)
     sens_pos = position_error_enu_m(pos[:, None, :], jnp.swapaxes(sens[:, states.POS, :], -1, -2))
-    sens = jnp.concatenate([sens[:, states.ATT], sens[:, states.VEL], jnp.swapaxes(sens_pos, -1, -2)], axis=1)
+    sens_pos = jnp.swapaxes(sens_pos, -1, -2)  # (N, 3, p): ENU metres per unit coefficient
+    sens = jnp.concatenate([sens[:, states.ATT], sens[:, states.VEL], sens_pos], axis=1)
     sens = sens * flat_sigma[None, None, :]
-    return _result(std, dt, n_saves, save_every, pos, sens, noise_var, noise_pos_cov, with_terms)
+    per_unit = sens_pos[:, :2, :] if with_terms else None
+    return _result(std, dt, n_saves, save_every, pos, sens, noise_var, noise_pos_cov, with_terms, per_unit)
 
 
 def _enu_cov_m2(true_lat_lon_h, cov_lat_lon_h):
@@ -229,9 +238,10 @@ def _enu_cov_m2(true_lat_lon_h, cov_lat_lon_h):
     return position_error_enu_m(true, jnp.swapaxes(half, -1, -2))
 
 
-def _result(std, dt, n_saves, save_every, pos, sens, noise_var, noise_pos_cov, with_terms):
+def _result(std, dt, n_saves, save_every, pos, sens, noise_var, noise_pos_cov, with_terms, per_unit):
     """:class:`CovarianceResult` from the scaled sensitivities ``sens`` ``(N, 9, p)`` (attitude,
-    velocity, ENU position rows) and the noise channel's variances per source."""
+    velocity, ENU position rows), the noise channel's variances per source and the unscaled
+    horizontal sensitivities ``per_unit``."""
     noise_enu = _enu_cov_m2(pos, noise_pos_cov)  # (S, N, 3, 3)
     noise_pos_var = jnp.diagonal(noise_enu, axis1=-2, axis2=-1)
     det_var = jnp.sum(sens**2, axis=-1)
@@ -258,6 +268,7 @@ def _result(std, dt, n_saves, save_every, pos, sens, noise_var, noise_pos_cov, w
         horizontal_rms_m=jnp.sqrt(var_pos[:, 0] + var_pos[:, 1]),
         horizontal_cov_m2=cov_en,
         term_horizontal_rms_m=terms,
+        horizontal_sensitivity_m=per_unit,
     )
 
 
@@ -309,5 +320,5 @@ def covariance(
         rate_random_walk = has_rrw is not False
     elif not rate_random_walk and has_rrw:
         raise ValueError("rate_random_walk: False, but the prior has a non-zero rate random walk")
-    return _covariance(law, prior.std, motion, float(dt_s), n_saves, save_every, vertical, bool(terms),
-                       check_block_steps(block_steps), bool(rate_random_walk))  # fmt: skip
+    return _covariance(engine_law(law), prior.std, motion, float(dt_s), n_saves, save_every, vertical,
+                       bool(terms), check_block_steps(block_steps), bool(rate_random_walk))  # fmt: skip

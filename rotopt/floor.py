@@ -41,10 +41,11 @@ Different coefficient fields are independent in the prior, and so are these part
 
 How it is computed, with the real engines and the law ``none``: the parts of the deterministic
 coefficients are each a scalar Gaussian times a fixed matrix or vector, a correlated direction
-that a prior of independent sigmas cannot hold, so their sensitivities come from one
-forward-mode pass of :func:`rotopt.propagate` (linear in the coefficients) and their variance
-is sigma squared times the squared horizontal error; the noise parts go through
-:func:`rotopt.covariance` on a prior that holds only them.
+that a prior of independent sigmas cannot hold, so their variance is sigma squared times the
+squared horizontal error of that direction, which is the covariance's per-coefficient
+sensitivity (:attr:`rotopt.CovarianceResult.horizontal_sensitivity_m`, the errors being linear
+in the coefficients) times the direction; the noise parts go through :func:`rotopt.covariance`
+on a prior that holds only them, the same call.
 
 The gyro matrix's part sees the true rate ``omega_is^s``, which under a law includes the gimbal
 rate: ``k (omega_ie + omega_ib + omega_bs)``. The floor takes the law ``none``, so its
@@ -63,12 +64,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from rotopt.expected_error import covariance
-from rotopt.imu import DETERMINISTIC, NOISE, ImuErrors, ImuPrior
+from rotopt.imu import DETERMINISTIC, NOISE, ImuErrors, ImuPrior, to_vector
 from rotopt.integrate import time_grid
 from rotopt.laws.base import check_axes
 from rotopt.laws.fixed import NoRotation
 from rotopt.motion import AbstractMotion
-from rotopt.propagator import propagate
 from rotopt.rotations import axis_index
 from rotopt.states import Vertical, vertical_mask
 
@@ -237,21 +237,15 @@ def invariant_floor(
     parts = _parts(std, gimbal_axes)
     if parts:
         zero = ImuErrors()
-        directions = [
-            {f: jnp.asarray(d.get(f, np.zeros(s))) for f, s in DETERMINISTIC.items()} for _, _, d in parts
-        ]
+        directions = jnp.stack([
+            to_vector(eqx.tree_at(lambda e: [getattr(e, f) for f in DETERMINISTIC], zero,
+                                  [jnp.asarray(d.get(f, np.zeros(s))) for f, s in DETERMINISTIC.items()]),
+                      DETERMINISTIC)
+            for _, _, d in parts
+        ], axis=1)  # (p, n_parts)  # fmt: skip
         sigmas = jnp.asarray([s for _, s, _ in parts])
-        # Padded with zero directions to a multiple of 8: the floors of the gimbal sets (9 parts
-        # for two gimbals, up to 16 for one) share one compiled forward-mode propagation.
-        directions += [{f: jnp.zeros(s) for f, s in DETERMINISTIC.items()}] * (-len(parts) % 8)
-
-        def horizontal(c):
-            fields = {f: sum(ci * d[f] for ci, d in zip(c, directions)) for f in DETERMINISTIC}
-            e = eqx.tree_at(lambda e: [getattr(e, f) for f in DETERMINISTIC], zero, list(fields.values()))
-            return propagate(none, e, motion, **horizon).position_error_m[:, :2]
-
-        sens = jax.jacfwd(horizontal)(jnp.zeros(len(directions)))[..., : len(parts)]  # (N, 2, n_parts)
-        var = jnp.sum(sens**2, axis=1) * sigmas[None, :] ** 2
+        horizontal = noise.horizontal_sensitivity_m @ directions  # (N, 2, n_parts), m per unit of each part
+        var = jnp.sum(horizontal**2, axis=1) * sigmas[None, :] ** 2
         for i, (term, _, _) in enumerate(parts):
             terms[term] = terms.get(term, 0.0) + var[:, i]
     total = sum(terms.values())

@@ -26,6 +26,7 @@ from rotopt.imu import ImuErrors
 from rotopt.integrate import MAX_BLOCK_STEPS, check_block_steps, rk4_affine, scan_grid, time_grid
 from rotopt.kinematics import grid_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
+from rotopt.laws.sampled import engine_law
 from rotopt.motion import AbstractMotion
 from rotopt.states import Vertical, vertical_mask
 
@@ -172,5 +173,5 @@ def propagate(
     n_saves, save_every = time_grid(duration_s, dt_s, save_dt_s)
     vertical_mask(vertical)
     x0 = _initial_state(initial_error)
-    return _propagate(law, errors, motion, x0, key, float(dt_s), n_saves, save_every, vertical,
+    return _propagate(engine_law(law), errors, motion, x0, key, float(dt_s), n_saves, save_every, vertical,
                       check_block_steps(block_steps))  # fmt: skip

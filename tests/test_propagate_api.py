@@ -8,8 +8,10 @@ import pytest
 
 import rotopt
 from rotopt import earth, kalman, laws, motion
+from rotopt.coefficients import DETERMINISTIC
 from rotopt.error_dynamics import error_matrix, noise_input_matrix
 from rotopt.expected_error import NOISE_TERMS, _covariance
+from rotopt.imu import from_vector, to_vector
 from rotopt.integrate import rk4_step
 from rotopt.kinematics import step_kinematics
 from rotopt.propagator import _propagate
@@ -358,6 +360,25 @@ def test_totals_without_the_budget_equal_the_budgeted_ones(mot, rrw):
     for field in fields:
         np.testing.assert_allclose(np.asarray(getattr(total, field)), np.asarray(getattr(budgeted, field)),
                                    rtol=1e-10, atol=1e-14, err_msg=field)  # fmt: skip
+
+
+def test_horizontal_sensitivity_is_the_propagated_error_per_unit_coefficient():
+    """The covariance's per-coefficient sensitivity times any combination ``d`` of coefficients
+    is the error :func:`rotopt.propagate` gives for the errors ``d`` (a second engine), on a
+    rotating law on a ship; it is left out without the budget."""
+    ship = motion.Ship(lat_deg=58.0, speed_kn=12.0, course_deg=40.0)
+    law = laws.get("2axis-16pos", dwell_s=30.0)
+    kw = dict(duration_s=1800.0, dt_s=1.0, save_dt_s=300.0)
+    cov = rotopt.covariance(law, rotopt.imu.grade("navigation"), ship, **kw)
+    sens = np.asarray(cov.horizontal_sensitivity_m)
+    assert sens.shape == (7, 2, to_vector(ERRORS, DETERMINISTIC).size)
+    d = to_vector(ERRORS, DETERMINISTIC)  # biases, scale factors, axes, a delay and a lever arm together
+    want = rotopt.propagate(law, from_vector(rotopt.ImuErrors(), DETERMINISTIC, d), ship, **kw)
+    np.testing.assert_allclose(sens @ np.asarray(d), np.asarray(want.position_error_m)[:, :2], rtol=1e-9,
+                               atol=1e-9)  # fmt: skip
+    assert float(np.abs(want.position_error_m[-1, :2]).max()) > 10.0
+    total = rotopt.covariance(law, rotopt.imu.grade("navigation"), ship, terms=False, **kw)
+    assert total.horizontal_sensitivity_m is None
 
 
 def test_no_retrace_for_new_coefficient_values():

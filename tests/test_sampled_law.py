@@ -1,5 +1,6 @@
 """``rotopt.laws.sample``: a law tabulated on the engines' grid gives the engines the same gimbal
-states, so the same errors, and every sampled law of a gimbal count shares one compiled kernel."""
+states, so the same errors, and every sampled law on one grid, whatever its gimbals, shares one
+compiled kernel."""
 
 import jax
 import numpy as np
@@ -54,14 +55,15 @@ def test_engines_give_the_same_errors_on_a_sampled_law(name, dt_s):
     assert float(np.abs(want.position_error_m).max()) > 1e-3  # the errors are not trivially zero
 
 
-def test_sampled_laws_of_one_gimbal_count_share_one_compiled_kernel():
+def test_sampled_laws_share_one_compiled_kernel_whatever_their_gimbals():
     grid = dict(duration_s=HORIZON_S, dt_s=1.0)
     first = laws.sample(laws.get("2axis-8pos", dwell_s=15.0), **grid)
     rotopt.covariance(first, PRIOR, SITE, save_dt_s=30.0, **grid)
     rotopt.propagate(first, PRIOR.std, SITE, save_dt_s=30.0, **grid)
     cov_before, prop_before = _covariance._cached._cache_size(), _propagate._cached._cache_size()
-    # Another family and another step template: the same structure once sampled.
-    for law in (laws.get("2axis-calib", dwell_s=12.0), laws.get("2axis-continuous")):
+    # Another family, another step template, a single azimuth axis: the same structure once sampled.
+    for law in (laws.get("2axis-calib", dwell_s=12.0), laws.get("2axis-continuous"), laws.get("1axis-4pos"),
+                laws.get("1axis-reversal")):  # fmt: skip
         sampled = laws.sample(law, **grid)
         rotopt.covariance(sampled, PRIOR, SITE, save_dt_s=30.0, **grid)
         rotopt.propagate(sampled, PRIOR.std, SITE, save_dt_s=30.0, **grid)

@@ -41,8 +41,8 @@ or 1-sigma datasheet values from a TOML file, ``--imu-file``) on a fixed base or
   (``heading_t_s``, ``sample_heading_error_rad``), ``term_final_rms_m`` and ``wall_s``.
 
 The laws with gimbals run sampled on the time grid (:func:`rotopt.laws.sample`), so the
-covariance and the propagation compile three times (no gimbal, one, two), not once per law
-family and step template.
+covariance and the propagation compile twice (for ``none``, and once for every law with gimbals,
+whatever their chain), not once per law family and step template.
 
 The expected error is the exact linear covariance of the prior (:func:`rotopt.covariance`);
 the sampled realization is one draw of the prior (``prior.sample``) plus one noise realization,
@@ -148,7 +148,7 @@ def evaluate(name: str, prior, base, duration_s: float, dt_s: float, seed: int, 
     law of that name), as plain lists.
 
     A law with gimbals runs sampled on the grid (:func:`rotopt.laws.sample`): the same numbers,
-    and one compiled covariance and propagation for every law of its gimbal count. The law
+    and one compiled covariance and propagation for every law with gimbals. The law
     ``none`` runs as it is; the floors' noise covariance (of ``none``) shares its kernel.
 
     The realization is saved every :data:`HEADING_DT_S` (its heading error, so that short
@@ -157,7 +157,7 @@ def evaluate(name: str, prior, base, duration_s: float, dt_s: float, seed: int, 
     """
     description = laws.describe(name) if law is None else f"saved law {name}"
     law = laws.get(name) if law is None else law
-    if law.axes:  # sampled, every law of a gimbal count runs through one compiled kernel
+    if law.axes:  # sampled: every law with gimbals runs through one compiled kernel
         law = laws.sample(law, duration_s=duration_s, dt_s=dt_s)
     cov = rotopt.covariance(law, prior, base, duration_s=duration_s, dt_s=dt_s, save_dt_s=SAVE_DT_S)
     key_sample, key_noise = jax.random.split(jax.random.key(seed))
@@ -204,7 +204,7 @@ def _floor_label(axes) -> str:
 def _cached_or_computed(name, config, args, prior, base, duration_s, cache, compiled=None) -> dict:
     """The cached record of law ``name`` if it was computed with the same settings, else a
     fresh one (written to the cache before it is returned). ``compiled``: an event to wait for
-    before computing (the first law of the same gimbal count, which compiles the kernels)."""
+    before computing (the first law of its kind, which compiles the kernels)."""
     # Through JSON, so that it compares equal to the key read back from the cache.
     saved = args.file_laws.get(name)
     params = laws.defaults(name) if saved is None else {"law_file_sha256": saved[1]}
@@ -227,14 +227,15 @@ def _cached_or_computed(name, config, args, prior, base, duration_s, cache, comp
 
 
 def _compile_order(names, built) -> tuple[list, list]:
-    """``(firsts, rest)``: ``(name, wait, sets)`` jobs, the first law of each gimbal count, which
-    sets the event ``sets`` when done, and the later laws, which ``wait`` for the first of their
-    gimbal count, so that each compiled kernel is compiled once, not by two threads at once."""
+    """``(firsts, rest)``: ``(name, wait, sets)`` jobs, the first law without gimbals and the
+    first with (which run through different kernels, :func:`evaluate`), each setting the event
+    ``sets`` when done, and the later laws, which ``wait`` for the first of their kind, so that
+    each compiled kernel is compiled once, not by two threads at once."""
     firsts = {}
     for n in names:
-        firsts.setdefault(len(built[n].axes), n)
+        firsts.setdefault(bool(built[n].axes), n)
     events = {k: threading.Event() for k in firsts}
-    rest = [(n, events[len(built[n].axes)], None) for n in names if n not in firsts.values()]
+    rest = [(n, events[bool(built[n].axes)], None) for n in names if n not in firsts.values()]
     return [(n, None, events[k]) for k, n in firsts.items()], rest
 
 
@@ -308,7 +309,8 @@ def run(args) -> int:
     cache = out / "laws"
     done = {}
     # Laws run in parallel threads (XLA compiles and runs outside the GIL), beside the floors and
-    # the projected sensor errors; the first law of each gimbal count compiles its kernels alone.
+    # the projected sensor errors; the first law of each kind (without gimbals, with) compiles
+    # its kernels alone.
     pool = ThreadPoolExecutor(max_workers=args.jobs)
     try:
         firsts, rest = _compile_order(names, built)

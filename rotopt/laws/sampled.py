@@ -4,9 +4,11 @@ The engines (:func:`rotopt.covariance`, :func:`rotopt.propagate`) are compiled o
 *family and structure*: a flip sequence of 16 steps and one of 8 are different programs, and
 compiling the 24 h covariance takes seconds. :func:`sample` evaluates a law once, vectorized, on
 the points the engines will ask for (the RK4 stage times ``k dt / 2`` of a step ``dt``) and
-returns a :class:`SampledLaw`: the same gimbal states as data. Every sampled law with the same
-number of gimbals and the same grid has the same structure and shapes, so the engines compile
-once for all of them (``rotopt compare`` runs 15 library laws through 3 compiled kernels).
+returns a :class:`SampledLaw`: the same gimbal states as data. The engines read of it only its
+:class:`StateTable` (:func:`engine_law`): the DCMs, rates and accelerations, not the chain or the
+angles, so every sampled law on the same grid, whatever its gimbals, has the same structure and
+shapes there, and the engines compile once for all of them (``rotopt compare`` runs its 14
+laws with gimbals through one compiled covariance and one propagation).
 
 On the grid points a sampled law returns exactly the states the law computes there; between
 them it interpolates linearly (a DCM so interpolated is not orthonormal to second order in the
@@ -22,6 +24,33 @@ from jaxtyping import Array, Float
 
 from rotopt.integrate import time_grid
 from rotopt.laws.base import AbstractRotationLaw, GimbalState
+
+
+def _interpolate(spacing_s, t, table):
+    n = table.shape[0]
+    u = jnp.clip(jnp.asarray(t, dtype=float) / spacing_s, 0.0, n - 1.0)
+    i = jnp.clip(jnp.floor(u).astype(int), 0, n - 2)
+    w = u - i.astype(float)
+    return table[i] * (1.0 - w) + table[i + 1] * w
+
+
+class StateTable(eqx.Module):
+    """What the engines read of a :class:`SampledLaw`: its gimbal states every ``spacing_s``,
+    without the chain or the angles (its :class:`GimbalState` holds no angles, shape ``(0,)``).
+
+    Attributes: as the same-named ones of :class:`SampledLaw`.
+    """
+
+    spacing_s: Float[Array, ""]
+    C_sb: Float[Array, "points 3 3"]
+    omega_bs_s_rps: Float[Array, "points 3"]
+    omegadot_bs_s_rps2: Float[Array, "points 3"]
+
+    def __call__(self, t) -> GimbalState:
+        def at(table):
+            return _interpolate(self.spacing_s, t, table)
+
+        return GimbalState(jnp.zeros(0), at(self.C_sb), at(self.omega_bs_s_rps), at(self.omegadot_bs_s_rps2))
 
 
 class SampledLaw(AbstractRotationLaw):
@@ -43,23 +72,22 @@ class SampledLaw(AbstractRotationLaw):
     omega_bs_s_rps: Float[Array, "points 3"]
     omegadot_bs_s_rps2: Float[Array, "points 3"]
 
-    def _interpolate(self, t, table):
-        n = table.shape[0]
-        u = jnp.clip(jnp.asarray(t, dtype=float) / self.spacing_s, 0.0, n - 1.0)
-        i = jnp.clip(jnp.floor(u).astype(int), 0, n - 2)
-        w = u - i.astype(float)
-        return table[i] * (1.0 - w) + table[i + 1] * w
-
     def angles_rad(self, t):
-        return self._interpolate(t, self.angles)
+        return _interpolate(self.spacing_s, t, self.angles)
 
     def __call__(self, t) -> GimbalState:
-        def at(table):
-            return self._interpolate(t, table)
+        state = self.table()(t)
+        return GimbalState(self.angles_rad(t), state.C_sb, state.omega_bs_s_rps, state.omegadot_bs_s_rps2)
 
-        return GimbalState(
-            at(self.angles), at(self.C_sb), at(self.omega_bs_s_rps), at(self.omegadot_bs_s_rps2)
-        )
+    def table(self) -> StateTable:
+        """The gimbal states alone (the same arrays, no copy)."""
+        return StateTable(self.spacing_s, self.C_sb, self.omega_bs_s_rps, self.omegadot_bs_s_rps2)
+
+
+def engine_law(law: AbstractRotationLaw):
+    """What the engines run: ``law`` itself, or a sampled law's :class:`StateTable` (the engines
+    read only the gimbal states, so the chain and the angles stay out of the compiled kernel)."""
+    return law.table() if isinstance(law, SampledLaw) else law
 
 
 @eqx.filter_jit
@@ -71,7 +99,7 @@ def sample(law: AbstractRotationLaw, *, duration_s: float, dt_s: float) -> Sampl
     """``law`` tabulated on the RK4 stage times of steps ``dt_s`` over ``[0, duration_s]`` (the
     ``2 duration_s / dt_s + 1`` points ``k dt_s / 2``): the engines run on it with the same
     ``dt_s`` and horizon exactly as on ``law`` (the same gimbal states at every stage), and
-    compile once for every sampled law of that gimbal count and grid. Memory: 17 floats a point
+    compile once for every sampled law on that grid. Memory: 17 floats a point
     (24 h at 1 s: 23.5 MB)."""
     if not isinstance(law, AbstractRotationLaw):
         raise ValueError(f"law: expected a rotation law (rotopt.laws.get(name)), got {type(law).__name__}")
