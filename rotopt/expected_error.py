@@ -29,6 +29,7 @@ from rotopt.integrate import (
     scale_columns,
     scan_grid,
     time_grid,
+    transition_inputs,
 )
 from rotopt.kinematics import grid_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
@@ -185,13 +186,11 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
     def block(carry, k0, n_steps, keep):
         pos, *c = carry
         kin, pos_after = grid_kinematics(motion, law, pos, k0, n_steps, dt)
-        m_nav, maps = step_maps(kin)
-        if m_nav.ndim == 2:  # fixed base: one transition for every step, not scanned over
+        maps, split = transition_inputs(*step_maps(kin))  # fixed base: one transition, not scanned
 
-            def step(c, s):
-                return _step(c, (m_nav, *s))
-        else:
-            maps, step = (m_nav, *maps), _step
+        def step(c, s):
+            m_nav, rest = split(s)
+            return _step(c, (m_nav, *rest))
 
         def interval(c, maps):
             return jax.lax.scan(lambda c, s: (step(c, s), None), c, maps)[0]

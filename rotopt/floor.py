@@ -236,13 +236,8 @@ def invariant_floor(
     terms = {name: noise.term_horizontal_rms_m[name] ** 2 for name in NOISE_FLOOR_TERMS}
     parts = _parts(std, gimbal_axes)
     if parts:
-        zero = ImuErrors()
-        directions = jnp.stack([
-            to_vector(eqx.tree_at(lambda e: [getattr(e, f) for f in DETERMINISTIC], zero,
-                                  [jnp.asarray(d.get(f, np.zeros(s))) for f, s in DETERMINISTIC.items()]),
-                      DETERMINISTIC)
-            for _, _, d in parts
-        ], axis=1)  # (p, n_parts)  # fmt: skip
+        # (p, n_parts): each part's unit direction in the flat coefficients
+        directions = jnp.stack([to_vector(ImuErrors(**d), DETERMINISTIC) for _, _, d in parts], axis=1)
         sigmas = jnp.asarray([s for _, s, _ in parts])
         horizontal = noise.horizontal_sensitivity_m @ directions  # (N, 2, n_parts), m per unit of each part
         var = jnp.sum(horizontal**2, axis=1) * sigmas[None, :] ** 2

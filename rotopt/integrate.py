@@ -131,6 +131,15 @@ def rk4_affine(f_stages, u_stages, dt):
     return m_mat, None if u_stages is None else weighted(u_stages)
 
 
+def transition_inputs(m_mat, maps):
+    """``(xs, split)`` for a ``lax.scan`` over steps whose transition ``m_mat`` is either one
+    ``(n, n)`` matrix for every step (a fixed base, closed over) or ``(steps, n, n)`` (scanned
+    with the other per-step ``maps``): ``split(x)`` of a scanned element is ``(M, maps_k)``."""
+    if m_mat.ndim == 2:
+        return maps, lambda x: (m_mat, x)
+    return (m_mat, maps), lambda x: x
+
+
 def rk4_lyapunov_forcing(a_stages, q_stages, dt):
     """``Q_d`` ``(..., n, n)``: one RK4 step of ``P' = A P + P A^T + Q`` from ``P = 0``.
 

@@ -23,7 +23,14 @@ from rotopt.error_dynamics import (
     sensor_forcing,
 )
 from rotopt.imu import ImuErrors
-from rotopt.integrate import MAX_BLOCK_STEPS, check_block_steps, rk4_affine, scan_grid, time_grid
+from rotopt.integrate import (
+    MAX_BLOCK_STEPS,
+    check_block_steps,
+    rk4_affine,
+    scan_grid,
+    time_grid,
+    transition_inputs,
+)
 from rotopt.kinematics import grid_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.laws.sampled import engine_law
@@ -108,14 +115,14 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical, 
             u = u + (stages(noise_input(kin, mask)) @ held[:, None, :, None])[..., 0]
         f = error_matrix_stages(kin, mask, motion.fixed_base)
         m_mat, m_vec = rk4_affine(f, u[..., None], dt)  # on a fixed base M is one (9, 9), not per step
-        per_step = m_mat.ndim == 3
+        steps, split = transition_inputs(m_mat, m_vec)
 
-        def step(x, maps):
-            mn, m = maps if per_step else (m_mat, maps)
+        def step(x, s):
+            mn, m = split(s)
             x = mn @ x + m[:, 0]
             return x, x
 
-        x, xs = jax.lax.scan(step, x, (m_mat, m_vec) if per_step else m_vec)
+        x, xs = jax.lax.scan(step, x, steps)
         idx = jnp.array(keep, dtype=int)
         return (pos_after[-1], x, biases), (pos_after[idx], xs[idx])
 
