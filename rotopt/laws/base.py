@@ -53,10 +53,20 @@ def chain_dcm(axes, angles_rad):
     ``axes`` are names (``("x", "z")``) or unit axis vectors ``(n_axes, 3)``, each expressed in
     the frame of the gimbal that carries it (body frame for the outermost).
     """
+    return _product(_turns(axes, angles_rad)[1])
+
+
+def _turns(axes, angles_rad):
+    """``(vecs, turns)``: the chain's unit axes ``(n_axes, 3)`` and each gimbal's rotation."""
     vecs = axis_vectors(axes) if isinstance(axes, tuple) else axes
+    return vecs, [exp_so3(vecs[k] * angles_rad[k]) for k in range(vecs.shape[0])]
+
+
+def _product(turns):
+    """``C_s^b``: the gimbals' rotations composed, outermost first."""
     c = jnp.eye(3)
-    for k in range(vecs.shape[0]):
-        c = c @ exp_so3(vecs[k] * angles_rad[k])
+    for r in turns:
+        c = c @ r
     return c
 
 
@@ -69,11 +79,8 @@ def chain_kinematics(axes, angles_rad, rates_rps, accels_rps2):
     that turns at ``-sum_{m>k} w_m`` (the gimbals inside it), so
     ``omega' = sum_k (u_k theta_k'' - (sum_{m>k} w_m) x w_k)``.
     """
-    vecs = axis_vectors(axes) if isinstance(axes, tuple) else axes
-    turns = [exp_so3(vecs[k] * angles_rad[k]) for k in range(vecs.shape[0])]
-    c_sb = jnp.eye(3)
-    for r in turns:
-        c_sb = c_sb @ r
+    vecs, turns = _turns(axes, angles_rad)
+    c_sb = _product(turns)
     omega = jnp.zeros(3)
     omega_dot = jnp.zeros(3)
     c_to_s = jnp.eye(3)  # from the frame of the gimbal that carries axis k to s
