@@ -157,7 +157,9 @@ def stripped_observability(
             blocks.append(v)
             v = _orth_rows(v @ a, eps_rtol)
     q = np.concatenate(blocks, axis=0)
-    _, s, vt = np.linalg.svd(q, full_matrices=True)
+    # Only the right singular vectors are needed: the full left ones of a tall q (thousands of
+    # rows) would cost most of the analysis.
+    _, s, vt = np.linalg.svd(q, full_matrices=q.shape[0] < n)
     s = np.concatenate([s, np.zeros(n - s.size)]) if s.size < n else s[:n]
     rel = s / s[0]
     rank = int(np.sum(rel > rtol))

@@ -27,6 +27,15 @@ def _save(fig: Figure, path) -> None:
         fig.savefig(tmp, format="png", dpi=_DPI)
 
 
+def _margins(fig: Figure, *, left_in: float, right_in: float, bottom_in: float, top_in: float, **space):
+    """Fixed margins, inches, instead of a layout engine: for a grid of panels whose labels
+    and legends stay inside the figure, where constrained layout would cost a second full
+    draw of every tick (about 1 s of a six-panel figure)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left_in / w, right=1.0 - right_in / w, bottom=bottom_in / h,
+                        top=1.0 - top_in / h, **space)  # fmt: skip
+
+
 def _colors(n: int):
     """``n`` distinct colors: tab10, and past ten the light shades of tab20 after its dark ones."""
     if n <= 10:
@@ -309,7 +318,8 @@ def sigma_history(result, fields, labels, path, title: str, floor: float = 1e-3)
     sigma = np.asarray(result["sigma_ratio"], dtype=float)
     n_cols = 2 if len(fields) > 1 else 1
     n_rows = -(-len(fields) // n_cols)
-    fig = Figure(figsize=(11.0, 0.8 + 2.6 * n_rows), layout="constrained")
+    fig = Figure(figsize=(11.0, 1.3 + 2.6 * n_rows))
+    _margins(fig, left_in=0.8, right_in=0.15, bottom_in=0.55, top_in=1.0, hspace=0.4, wspace=0.06)
     axes = np.atleast_1d(fig.subplots(n_rows, n_cols, sharex=True, sharey=True, squeeze=False)).ravel()
     low = max(floor, 0.5 * float(np.nanmin(sigma))) if sigma.size else floor
     for ax, field in zip(axes, fields):
@@ -334,7 +344,8 @@ def sigma_history(result, fields, labels, path, title: str, floor: float = 1e-3)
         ax.set_visible(False)
     for ax in axes[::n_cols]:
         ax.set_ylabel("σ_k = sqrt(P_k / P_0)")
-    for ax in axes[-n_cols:]:
+    for ax in axes[: len(fields)][-n_cols:]:  # the last panel of each column, above a hidden one too
+        ax.tick_params(labelbottom=True)
         ax.set_xlabel("time, h")
     axes[0].set_xlim(0.0, float(t_h[-1]))
     bands = "shaded: good < 0.1 (green), medium 0.1-0.5 (yellow), low 0.5-1 (orange), unobservable ≥ 1 (red)"

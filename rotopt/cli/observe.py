@@ -235,14 +235,22 @@ def run(args) -> int:
     som_wanted = n_sins == 1 and args.motion == "stationary"
 
     def som_of():
-        # in a second thread, beside the covariance channel: each is mostly compiling at first
+        # In a second thread, beside the covariance channel: each is mostly compiling at first,
+        # and the figure is drawn while the channel runs (the main thread draws nothing before
+        # this returns).
         t0 = time.perf_counter()
         try:
-            return observability.stripped_observability(model, args.rtol, duration_s), None
+            som = observability.stripped_observability(model, args.rtol, duration_s)
         except ValueError as err:  # a law without dwells: the SOM does not apply
             return None, str(err)
         finally:
             wall_s["stripped observability matrix (beside the channel)"] = time.perf_counter() - t0
+        title = (
+            f"Stripped observability matrix, {law_text}: the "
+            f"{len(som.dwell_times_s)} of {len(law.dwell_times_s())} dwells within {args.hours:g} h"
+        )
+        plots.som_singular_values(som.singular_values, som.rank, som.rtol, out / "som.png", title)
+        return som, None
 
     try:
         with ThreadPoolExecutor(max_workers=1) as pool:
@@ -252,7 +260,8 @@ def run(args) -> int:
             som, som_note = som_job.result() if som_wanted else (None, "the SOM is computed for one SINS on "
                                                                    "a fixed base")  # fmt: skip
     except KeyboardInterrupt:
-        print("rotopt: interrupted; nothing written", file=sys.stderr)
+        done = "som.png written, nothing else" if (out / "som.png").exists() else "nothing written"
+        print(f"rotopt: interrupted; {done}", file=sys.stderr)
         return 130
     sigma = np.asarray(result.sigma_ratio)
     if not np.all(np.isfinite(sigma)):
@@ -315,11 +324,6 @@ def run(args) -> int:
     )
     written = ["time_to_good.json", "time_to_good.md", "sigma.png"]
     if som is not None:
-        title = (
-            f"Stripped observability matrix, {law_text}: the "
-            f"{len(som.dwell_times_s)} of {som_record['dwells_per_cycle']} dwells within {args.hours:g} h"
-        )
-        plots.som_singular_values(som.singular_values, som.rank, som.rtol, out / "som.png", title)
         written.append("som.png")
     print(table, end="")
     print(f"{n_good}/{len(coef)} coefficients good after {args.hours:g} h")
