@@ -60,10 +60,16 @@ def position_error(records: Sequence[Mapping], path, title: str, floors: Mapping
     n = len(records)
     cols = 2 if n > 1 else 1
     rows = -(-n // cols)
-    fig = Figure(figsize=(11.0, 3.6 + 1.75 * rows), layout="constrained")
-    grid = fig.add_gridspec(rows + 1, cols, height_ratios=[2.0] + [1.0] * rows)
-    ax_all = fig.add_subplot(grid[0, :])
-    axes = [fig.add_subplot(grid[1 + i // cols, i % cols], sharex=ax_all, sharey=ax_all) for i in range(n)]
+    fig = Figure(figsize=(11.0, 3.6 + 1.75 * rows))
+    # Fixed margins, inches (one draw instead of constrained layout's two); the right one is
+    # set below to the law legend's width. The top panel, with its time axis, sits a fixed gap
+    # above the per-law panels, which share theirs.
+    top_in, bottom_in, gap_in = 0.8, 1.05, 0.75
+    half_in = 0.5 * (fig.get_size_inches()[1] - top_in - bottom_in - gap_in)  # the two parts' mean height
+    outer = fig.add_gridspec(2, 1, height_ratios=[2.0, rows], hspace=gap_in / half_in)
+    grid = outer[1].subgridspec(rows, cols, hspace=0.3, wspace=0.12)
+    ax_all = fig.add_subplot(outer[0])
+    axes = [fig.add_subplot(grid[i // cols, i % cols], sharex=ax_all, sharey=ax_all) for i in range(n)]
     top = 0.0
     lo_q, hi_q = (100.0 * q for q in records[0]["horizontal_band_q"])
     for ax, r, color in zip(axes, records, _colors(n)):
@@ -94,7 +100,7 @@ def position_error(records: Sequence[Mapping], path, title: str, floors: Mapping
     ax_all.set_title("expected RMS of the prior (linear covariance), every law", fontsize=10)
     ax_all.set_ylabel("horizontal position error, m")
     ax_all.set_xlabel("time, h")
-    ax_all.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="law")
+    legend = ax_all.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="law")
     for i, ax in enumerate(axes):
         if i % cols == 0:
             ax.set_ylabel("m")
@@ -109,8 +115,11 @@ def position_error(records: Sequence[Mapping], path, title: str, floors: Mapping
            Line2D([], [], color="0.15", lw=0.9, ls="--")]  # fmt: skip
     fig.legend(key, [f"{lo_q:g}-{hi_q:g} % range of the horizontal error", "expected RMS",
                      "one sampled IMU with noise (the same draw for every law)"],
-               loc="outside lower center", ncols=3, fontsize=8, title="per-law panels")  # fmt: skip
+               loc="lower center", bbox_to_anchor=(0.5, 0.0), ncols=3, fontsize=8,
+               title="per-law panels")  # fmt: skip
     fig.suptitle(title)
+    legend_in = legend.get_window_extent(FigureCanvasAgg(fig).get_renderer()).width / fig.dpi
+    _margins(fig, left_in=0.85, right_in=legend_in + 0.25, bottom_in=bottom_in, top_in=top_in)
     _save(fig, path)
 
 
@@ -223,7 +232,8 @@ def projected_errors(series: Mapping, path, title: str, integrated: bool = False
     baseline is not hidden under the others.
     """
     t_s = np.asarray(series["t_s"], dtype=float)
-    fig = Figure(figsize=(13.0, 7.0), layout="constrained")
+    fig = Figure(figsize=(13.0, 7.0))
+    _margins(fig, left_in=0.95, right_in=0.15, bottom_in=1.1, top_in=0.75, hspace=0.18, wspace=0.3)
     axes = fig.subplots(2, 3, sharex=True)
     rows = (("gyro_dph", 1.0 / 3600.0, "gyro error", "deg/h", "deg"),
             ("accel_mps2", 1.0, "accelerometer error", "m/s²", "m/s"))  # fmt: skip
@@ -255,7 +265,8 @@ def projected_errors(series: Mapping, path, title: str, integrated: bool = False
                 ax.set_xlabel("time, fraction of the law's cycle")
     axes[0, 0].set_xlim(0.0, 1.0)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=9, title="law")
+    fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncols=len(labels), fontsize=9,
+               title="law")  # fmt: skip
     fig.suptitle(title)
     _save(fig, path)
 
@@ -278,7 +289,8 @@ def heading_error(records: Sequence[Mapping], path, title: str) -> None:
     records = [r for r in records if "sample_heading_error_rad" in r]
     if not records:
         return
-    fig = Figure(figsize=(12.0, 1.0 + 1.9 * len(records)), layout="constrained")
+    fig = Figure(figsize=(12.0, 1.0 + 1.9 * len(records)))
+    _margins(fig, left_in=1.0, right_in=0.15, bottom_in=0.55, top_in=1.05, hspace=0.12, wspace=0.12)
     axes = fig.subplots(len(records), 2, squeeze=False, gridspec_kw={"width_ratios": [3.2, 1.0]})
     end_s = float(np.asarray(records[0]["heading_t_s"])[-1])
     zoom_s = min(HEADING_ZOOM_S, end_s)
