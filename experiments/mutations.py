@@ -344,8 +344,8 @@ MUTATIONS = (
     _m(
         "gimbal-chain-order",
         BASE,
-        "c = c @ exp_so3(vecs[k] * angles_rad[k])",
-        "c = exp_so3(vecs[k] * angles_rad[k]) @ c",
+        "c = c @ r",
+        "c = r @ c",
         "gimbal chain multiplied in the wrong order",
     ),
     _m(

@@ -234,6 +234,8 @@ def run(args) -> int:
     kw = dict(duration_s=duration_s, dt_s=args.dt_s, save_dt_s=args.save_dt_s)
     som_wanted = n_sins == 1 and args.motion == "stationary"
 
+    drawn = []  # what this run has written before the channel is done
+
     def som_of():
         # In a second thread, beside the covariance channel: each is mostly compiling at first,
         # and the figure is drawn while the channel runs (the main thread draws nothing before
@@ -250,6 +252,7 @@ def run(args) -> int:
             f"{len(som.dwell_times_s)} of {len(law.dwell_times_s())} dwells within {args.hours:g} h"
         )
         plots.som_singular_values(som.singular_values, som.rank, som.rtol, out / "som.png", title)
+        drawn.append("som.png")
         return som, None
 
     try:
@@ -260,7 +263,7 @@ def run(args) -> int:
             som, som_note = som_job.result() if som_wanted else (None, "the SOM is computed for one SINS on "
                                                                    "a fixed base")  # fmt: skip
     except KeyboardInterrupt:
-        done = "som.png written, nothing else" if (out / "som.png").exists() else "nothing written"
+        done = f"{', '.join(drawn)} written, nothing else" if drawn else "nothing written"
         print(f"rotopt: interrupted; {done}", file=sys.stderr)
         return 130
     sigma = np.asarray(result.sigma_ratio)
