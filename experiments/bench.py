@@ -273,15 +273,16 @@ class Setup:
 
 
 def case_law(s: Setup, repeats: int) -> dict:
-    """The gimbal states (``jax.vmap(law)``) on every RK4 stage point of ``propagate``'s grid:
-    what the engines ask of the law."""
+    """The gimbal states (``rotopt.laws.base.grid_states``, what ``jax.vmap(law)`` gives) on
+    every RK4 stage point of ``propagate``'s grid: what the engines ask of the law."""
     import equinox as eqx
-    import jax
     import jax.numpy as jnp
+
+    from rotopt.laws.base import grid_states
 
     n = 2 * round(s.h["long_s"] / PROPAGATE_DT_S) + 1
     ts = jnp.arange(n, dtype=float) * (0.5 * PROPAGATE_DT_S)
-    states = eqx.filter_jit(lambda law, t: jax.vmap(law)(t))
+    states = eqx.filter_jit(grid_states)
     m, _ = timed(lambda: states(s.law, ts), repeats)
     return _rate(m, n, "stage points")
 

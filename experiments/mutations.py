@@ -159,15 +159,15 @@ MUTATIONS = (
     _m(
         "size-centripetal-dropped",
         IMU,
-        "size = jnp.diagonal(tangential + centripetal)",
-        "size = jnp.diagonal(tangential)",
+        "return tangential + centripetal",
+        "return tangential",
         "size effect: centripetal part dropped",
     ),
     _m(
         "size-tangential-sign",
         IMU,
-        "size = jnp.diagonal(tangential + centripetal)",
-        "size = jnp.diagonal(centripetal - tangential)",
+        "return tangential + centripetal",
+        "return centripetal - tangential",
         "size effect: tangential part with the wrong sign",
     ),
     # --- how the sensor errors enter the navigation errors ---------------------------------------
@@ -344,15 +344,15 @@ MUTATIONS = (
     _m(
         "gimbal-chain-order",
         BASE,
-        "c = c @ r",
-        "c = r @ c",
+        "c = _matmul(c, r)",
+        "c = _matmul(r, c)",
         "gimbal chain multiplied in the wrong order",
     ),
     _m(
         "gimbal-rate-frame",
         BASE,
-        "c_to_s = c_to_s @ turns[k].T",
-        "c_to_s = c_to_s @ turns[k]",
+        "c_to_s = _matmul(c_to_s, _transpose(turns[k]))",
+        "c_to_s = _matmul(c_to_s, turns[k])",
         "gimbal rates carried to s with the wrong DCM",
     ),
     # --- noise --------------------------------------------------------------------------------

@@ -225,11 +225,25 @@ def accel_error_s(
 ) -> Float[Array, "3"]:
     """Deterministic accelerometer error, m/s^2, including the size effect, for the true specific
     force (m/s^2), its derivative (m/s^3), rate (rad/s) and its derivative (rad/s^2), sensor axes."""
-    r = errors.accel_lever_m
-    tangential = jnp.cross(omegadot_s, r)
-    centripetal = jnp.cross(omega_s, jnp.cross(omega_s, r))
-    size = jnp.diagonal(tangential + centripetal)
+    size = size_effect_mps2(errors.accel_lever_m, omega_s, omegadot_s)
     return errors.accel_bias_mps2 + accel_matrix(errors) @ f_s - errors.accel_delay_s * fdot_s + size
+
+
+_NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
+def size_effect_mps2(lever_m, omega_s, omegadot_s):
+    """Size effect, m/s^2: accelerometer ``i``, at ``r_i`` (row ``i`` of ``lever_m``, m), senses
+    the component along its axis of ``omegadot x r_i + omega x (omega x r_i)`` (rad/s^2, rad/s),
+    that is ``(omegadot x r_i)_i + omega_i (omega . r_i) - |omega|^2 r_ii``.
+
+    Only the diagonal of the cross products is formed: the full ``(3, 3)`` cross products and
+    their diagonal cost the engines, vectorized over a time grid, about as much as the rest of the
+    sensor model."""
+    rows = np.arange(3)
+    tangential = omegadot_s[_NEXT] * lever_m[rows, _PREV] - omegadot_s[_PREV] * lever_m[rows, _NEXT]
+    centripetal = omega_s * (lever_m @ omega_s) - jnp.dot(omega_s, omega_s) * jnp.diagonal(lever_m)
+    return tangential + centripetal
 
 
 def sensor_errors_s(errors: ImuErrors, kin) -> tuple[Float[Array, "3"], Float[Array, "3"]]:

@@ -16,7 +16,9 @@ import jax
 import jax.numpy as jnp
 
 from rotopt import earth
+from rotopt.fusion import computed_once
 from rotopt.integrate import STAGE_FRACTIONS
+from rotopt.laws.base import grid_states
 from rotopt.rotations import vee
 
 
@@ -190,7 +192,9 @@ def grid_kinematics(motion, law, pos0, k0, n, dt):
     ``dt`` (s), all at once, and the true position after each step.
 
     The stage times of consecutive steps share their ends, so the kinematics are evaluated
-    (vectorized) on the ``2n + 1`` points ``t_k, t_k + dt/2, t_{k+1}, ...``; use
+    (vectorized) on the ``2n + 1`` points ``t_k, t_k + dt/2, t_{k+1}, ...``, the gimbal states
+    by :func:`rotopt.laws.base.grid_states` and on a moving base the vehicle's part with
+    :func:`rotopt.fusion.computed_once` (each sine and cosine once, not once per consumer); use
     :func:`stages` to lay any per-point quantity out per step and stage. Only the true position
     (three numbers per step) is advanced sequentially, from the velocities at the stage times,
     as in :func:`step_kinematics`; the end point of a step has the position integrated to it,
@@ -212,7 +216,7 @@ def grid_kinematics(motion, law, pos0, k0, n, dt):
         # The vehicle's part is the same at every time and the position does not move: the body
         # kinematics once, the gimbals at every point.
         body = body_kinematics(motion, t[0], pos0[0], pos0[2])
-        kin = jax.vmap(lambda tt: sensor_kinematics(body, law(tt)))(point_t)
+        kin = jax.vmap(lambda g: sensor_kinematics(body, g))(grid_states(law, point_t))
         return kin, jnp.broadcast_to(pos0, (n, 3))
     v = jax.vmap(jax.vmap(motion.velocity_enu_mps))(ts)
 
@@ -225,7 +229,8 @@ def grid_kinematics(motion, law, pos0, k0, n, dt):
         [jnp.stack([jnp.concatenate([pos0[None], pos_after[:-1]]), mid_pos], axis=1).reshape(-1, 3),
          pos_after[-1:]]
     )  # fmt: skip
-    kin = jax.vmap(lambda tt, p: kinematics(motion, law, tt, p[0], p[2]))(point_t, point_pos)
+    body = computed_once(jax.vmap(lambda tt, p: body_kinematics(motion, tt, p[0], p[2])), point_t, point_pos)
+    kin = jax.vmap(sensor_kinematics)(body, grid_states(law, point_t))
     return kin, pos_after
 
 

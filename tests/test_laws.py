@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 from rotopt import laws
+from rotopt.fusion import computed_once
 from rotopt.laws import ContinuousRotation, FlipSequence, NoRotation, library
+from rotopt.laws.base import MisalignedGimbals, grid_states
+from rotopt.laws.designable import DesignedFlips
 
 DEG = math.pi / 180.0
 FLIP_LAWS = ("1axis-4pos", "2axis-8pos", "2axis-16pos", "2axis-16pos-improved", "2axis-5min")
@@ -635,3 +638,72 @@ def test_chain_kinematics_match_forward_mode_on_tilted_axes():
         np.testing.assert_allclose(np.asarray(c), np.asarray(laws.chain_dcm(vecs, theta(t))), atol=1e-15)
         np.testing.assert_allclose(np.asarray(w), np.asarray(w_ref), atol=1e-13)
         np.testing.assert_allclose(np.asarray(w_dot), np.asarray(w_dot_ref), atol=1e-12)
+
+
+# --- the engines' grid evaluation ------------------------------------------------------------------
+GRID_LAWS = ("2axis-16pos", "1axis-reversal", "2axis-continuous", "none", "designed", "tilted", "sampled")
+
+
+def _grid_laws():
+    flips = laws.get("2axis-16pos", dwell_s=5.0)
+    out = {name: _short(name) for name in GRID_LAWS[:4]}
+    out["designed"] = DesignedFlips.from_flips(laws.get("2axis-8pos", dwell_s=12.0))
+    out["tilted"] = MisalignedGimbals(flips, jnp.asarray([[2e-3, -1e-3], [5e-4, 3e-3]]))
+    out["sampled"] = laws.sample(flips, duration_s=40.0, dt_s=1.0)
+    return out
+
+
+@pytest.mark.parametrize("name", GRID_LAWS)
+def test_grid_states_are_the_laws_states(name):
+    """The engines' path (jets, then the sines and cosines, each computed once for the grid)
+    gives the states of the law called at each time, and the same derivatives in its parameters."""
+    law = _grid_laws()[name]
+    ts = jnp.linspace(0.0, 80.0, 401)
+    got = eqx.filter_jit(grid_states)(law, ts)
+    want = _vmapped(law, ts)
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0.0, atol=1e-14)
+    if name == "tilted":  # flips and a traced chain
+
+        def loss(fn, law):
+            g = fn(law, ts)
+            return jnp.sum(g.C_sb[:, 0, 1] * g.omega_bs_s_rps[:, 2]) + jnp.sum(g.omegadot_bs_s_rps2**2)
+
+        per_time = jax.vmap(lambda law, t: law(t), in_axes=(None, 0))
+        d_got, d_want = (eqx.filter_jit(eqx.filter_grad(functools.partial(loss, fn)))(law)
+                         for fn in (grid_states, per_time))  # fmt: skip
+        for a, b in zip(jax.tree.leaves(d_got), jax.tree.leaves(d_want), strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-14)
+
+
+def test_grid_states_under_vmap_over_laws():
+    dwells = jnp.asarray([3.0, 5.0, 8.0])
+    ts = jnp.linspace(0.0, 120.0, 241)
+
+    base = laws.get("2axis-8pos")
+
+    def one(dwell):
+        return grid_states(eqx.tree_at(lambda m: m.dwell_s, base, dwell), ts).C_sb
+
+    got = jax.jit(jax.vmap(one))(dwells)
+    for i, d in enumerate(np.asarray(dwells)):
+        want = _vmapped(laws.get("2axis-8pos", dwell_s=float(d)), ts).C_sb
+        np.testing.assert_allclose(np.asarray(got[i]), np.asarray(want), rtol=0.0, atol=1e-14)
+
+
+def test_computed_once_is_computed_once():
+    """The value and derivative of ``fn``, and in the compiled program one sine per branch of the
+    cond for four consumers (XLA computes it in each consumer otherwise)."""
+
+    def consumers(s):
+        return jnp.sum(s) + jnp.sum(s * 2.0) + jnp.sum(s**2) + jnp.max(s)
+
+    def once(a):
+        return consumers(computed_once(jnp.sin, a))
+
+    a = jnp.linspace(-1.0, 3.0, 1001)
+    np.testing.assert_allclose(float(jax.jit(once)(a)), float(consumers(jnp.sin(a))), rtol=1e-14)
+    want = jax.grad(lambda a: consumers(jnp.sin(a)))(a)
+    np.testing.assert_allclose(np.asarray(jax.grad(once)(a)), np.asarray(want), rtol=1e-13)
+    hlo = jax.jit(once).lower(a).compile().as_text()
+    assert hlo.count(" sine(") <= 2, hlo.count(" sine(")

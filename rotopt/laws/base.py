@@ -10,10 +10,12 @@ innermost gimbal. With zero angles ``s`` and ``b`` coincide, so
 Everything the navigation error model needs follows from ``theta(t)`` and its first two time
 derivatives (:meth:`AbstractRotationLaw.angle_jets`: forward-mode differentiation in time unless
 a law writes them out), through the chain (:func:`chain_kinematics`), so a law only has to be a
-smooth function of ``t`` and of its parameters.
+smooth function of ``t`` and of its parameters. The engines evaluate a law on a whole time grid
+at once (:func:`grid_states`).
 """
 
 import abc
+import functools
 
 import equinox as eqx
 import jax
@@ -21,7 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from rotopt.rotations import axis_index, exp_so3
+from rotopt.fusion import computed_once
+from rotopt.rotations import axis_index
 
 AXES = ("x", "y", "z")
 
@@ -53,44 +56,140 @@ def chain_dcm(axes, angles_rad):
     ``axes`` are names (``("x", "z")``) or unit axis vectors ``(n_axes, 3)``, each expressed in
     the frame of the gimbal that carries it (body frame for the outermost).
     """
-    return _product(_turns(axes, angles_rad)[1])
+    return _stack(_product(_turns(_axis_components(axes), angles_rad)), angles_rad)
+
+
+# --- the chain on components ---------------------------------------------------------------------
+# Under ``jax.vmap`` over a time grid, 3 x 3 products of per-point matrices are batched products
+# of tiny matrices, which XLA runs several times slower than the same arithmetic on each
+# component as a whole array. And a nominal axis is a basis vector known when the law is traced,
+# so most entries of each gimbal's rotation are 0 or 1. The chain is therefore written on
+# nested lists of components, in which a Python float is a constant known at trace time, and
+# sums and products skip the zeros and ones (the same arithmetic as the matrix form, less of it).
+
+
+def _axis_components(axes):
+    """Each gimbal's unit axis as three components: Python floats for named (basis) axes or
+    concrete vectors, array scalars for traced ones (tilted axes)."""
+    vecs = axis_vectors(axes) if isinstance(axes, tuple) else axes
+    try:
+        vecs = np.asarray(vecs, dtype=float)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return [[vecs[k, i] for i in range(3)] for k in range(vecs.shape[0])]
+    return [[float(v) for v in row] for row in vecs]
+
+
+def _known(x):
+    return isinstance(x, float)
+
+
+def _mul(a, b):
+    if (_known(a) and a == 0.0) or (_known(b) and b == 0.0):
+        return 0.0
+    if _known(a) and a == 1.0:
+        return b
+    if _known(b) and b == 1.0:
+        return a
+    return a * b
+
+
+def _add(*terms):
+    terms = [t for t in terms if not (_known(t) and t == 0.0)]
+    if not terms:
+        return 0.0
+    total = terms[0]
+    for t in terms[1:]:
+        total = total + t
+    return total
+
+
+def _matmul(a, b):
+    return [[_add(*(_mul(a[i][k], b[k][j]) for k in range(3))) for j in range(3)] for i in range(3)]
+
+
+def _matvec(a, v):
+    return [_add(*(_mul(a[i][k], v[k]) for k in range(3))) for i in range(3)]
+
+
+def _cross(a, b):
+    j, k = (1, 2, 0), (2, 0, 1)
+    return [_add(_mul(a[j[i]], b[k[i]]), -_mul(a[k[i]], b[j[i]])) for i in range(3)]
+
+
+def _transpose(a):
+    return [[a[j][i] for j in range(3)] for i in range(3)]
+
+
+_EYE = [[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)]
 
 
 def _turns(axes, angles_rad):
-    """``(vecs, turns)``: the chain's unit axes ``(n_axes, 3)`` and each gimbal's rotation."""
-    vecs = axis_vectors(axes) if isinstance(axes, tuple) else axes
-    return vecs, [exp_so3(vecs[k] * angles_rad[k]) for k in range(vecs.shape[0])]
+    """Each gimbal's rotation as component lists, for the axes' components ``axes``."""
+    return _turns_sc(axes, jnp.sin(angles_rad), jnp.cos(angles_rad))
+
+
+def _turns_sc(axes, sin, cos):
+    """Each gimbal's rotation ``I + sin(theta) [u x] + (1 - cos(theta)) [u x]^2`` (Rodrigues, ``u``
+    a unit axis, ``[u x]^2 = u u^T - I``) as component lists, from the sines and cosines of the
+    angles."""
+    out = []
+    for k, u in enumerate(axes):
+        s, omc = sin[k], 1.0 - cos[k]
+        cross = [[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]]
+        square = [[_add(_mul(u[i], u[j]), -1.0 if i == j else 0.0) for j in range(3)] for i in range(3)]
+        out.append([[_add(_EYE[i][j], _mul(s, cross[i][j]), _mul(omc, square[i][j])) for j in range(3)]
+                    for i in range(3)])  # fmt: skip
+    return out
 
 
 def _product(turns):
     """``C_s^b``: the gimbals' rotations composed, outermost first."""
-    c = jnp.eye(3)
+    c = _EYE
     for r in turns:
-        c = c @ r
+        c = _matmul(c, r)
     return c
+
+
+def _stack(components, like):
+    """Nested component lists of scalars as one array (of the float type of ``like``)."""
+    dtype = jnp.result_type(like, float)
+
+    def leaf(x):
+        return jnp.asarray(x, dtype=dtype)
+
+    if isinstance(components[0], list):
+        return jnp.stack([jnp.stack([leaf(x) for x in row]) for row in components])
+    return jnp.stack([leaf(x) for x in components])
 
 
 def chain_kinematics(axes, angles_rad, rates_rps, accels_rps2):
     """``C_s^b``, ``omega_bs^s`` (rad/s) and its time derivative in ``s`` (rad/s^2) of a chain
-    (outermost first) from its angles, angle rates and angle accelerations.
+    (outermost first) from its angles, angle rates and angle accelerations. ``axes``: as for
+    :func:`chain_dcm`.
 
     Walking in from the sensor, ``u_k`` is gimbal ``k``'s axis in ``s`` axes and ``w_k = u_k
     theta_k'`` its rate, so ``omega = sum_k w_k``. Seen from ``s``, ``u_k`` is fixed in a frame
     that turns at ``-sum_{m>k} w_m`` (the gimbals inside it), so
     ``omega' = sum_k (u_k theta_k'' - (sum_{m>k} w_m) x w_k)``.
     """
-    vecs, turns = _turns(axes, angles_rad)
+    return _chain(_axis_components(axes), jnp.sin(angles_rad), jnp.cos(angles_rad), rates_rps, accels_rps2)
+
+
+def _chain(vecs, sin, cos, rates_rps, accels_rps2):
+    """:func:`chain_kinematics` from the axes' components and the sines and cosines of the angles."""
+    turns = _turns_sc(vecs, sin, cos)
     c_sb = _product(turns)
-    omega = jnp.zeros(3)
-    omega_dot = jnp.zeros(3)
-    c_to_s = jnp.eye(3)  # from the frame of the gimbal that carries axis k to s
-    for k in reversed(range(vecs.shape[0])):
-        u = c_to_s @ vecs[k]
-        w = u * rates_rps[k]
-        omega_dot = omega_dot + u * accels_rps2[k] - jnp.cross(omega, w)
-        omega = omega + w
-        c_to_s = c_to_s @ turns[k].T
-    return c_sb, omega, omega_dot
+    omega = [0.0, 0.0, 0.0]
+    omega_dot = [0.0, 0.0, 0.0]
+    c_to_s = _EYE  # from the frame of the gimbal that carries axis k to s
+    for k in reversed(range(len(vecs))):
+        u = _matvec(c_to_s, vecs[k])
+        w = [_mul(ui, rates_rps[k]) for ui in u]
+        spin = _cross(omega, w)
+        omega_dot = [_add(omega_dot[i], _mul(u[i], accels_rps2[k]), -spin[i]) for i in range(3)]
+        omega = [_add(omega[i], w[i]) for i in range(3)]
+        c_to_s = _matmul(c_to_s, _transpose(turns[k]))
+    return _stack(c_sb, sin), _stack(omega, sin), _stack(omega_dot, sin)
 
 
 class AbstractRotationLaw(eqx.Module):
@@ -150,6 +249,23 @@ class AbstractRotationLaw(eqx.Module):
         theta, theta_dot, theta_ddot = self.angle_jets(t)
         c_sb, omega, omega_dot = chain_kinematics(self.axis_vectors(), theta, theta_dot, theta_ddot)
         return GimbalState(theta, c_sb, omega, omega_dot)
+
+
+def grid_states(law, t) -> GimbalState:
+    """``jax.vmap(law)(t)``: the gimbal states at the times ``t`` ``(N,)`` (s), stacked, as the
+    engines ask for them. For a law evaluated through its angle jets and the chain (every law
+    that does not define its own ``__call__``) the jets and the sines and cosines of the angles
+    are each computed once for the grid (:func:`rotopt.fusion.computed_once`): compiled as one
+    expression, XLA evaluates the transcendental functions once per consumer, several times over."""
+    chained = isinstance(law, AbstractRotationLaw) and type(law).__call__ is AbstractRotationLaw.__call__
+    if not (chained and law.axes):
+        return jax.vmap(law)(t)
+    t = jnp.asarray(t, dtype=float)
+    theta, rates, accels = computed_once(jax.vmap(law.angle_jets), t)
+    sin, cos = computed_once(lambda _, a: (jnp.sin(a), jnp.cos(a)), t, theta)
+    vecs = _axis_components(law.axis_vectors())
+    c_sb, omega, omega_dot = jax.vmap(functools.partial(_chain, vecs))(sin, cos, rates, accels)
+    return GimbalState(theta, c_sb, omega, omega_dot)
 
 
 def check_axes(axes: tuple[str, ...]) -> tuple[str, ...]:

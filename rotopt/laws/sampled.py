@@ -18,12 +18,11 @@ through time: design with the law itself.
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from rotopt.integrate import time_grid
-from rotopt.laws.base import AbstractRotationLaw, GimbalState
+from rotopt.laws.base import AbstractRotationLaw, GimbalState, grid_states
 
 
 def _interpolate(spacing_s, t, table):
@@ -90,9 +89,7 @@ def engine_law(law: AbstractRotationLaw):
     return law.table() if isinstance(law, SampledLaw) else law
 
 
-@eqx.filter_jit
-def _states(law, t):
-    return jax.vmap(law)(t)
+_states = eqx.filter_jit(grid_states)
 
 
 def sample(law: AbstractRotationLaw, *, duration_s: float, dt_s: float) -> SampledLaw:
