@@ -238,8 +238,8 @@ def size_effect_mps2(lever_m, omega_s, omegadot_s):
     that is ``(omegadot x r_i)_i + omega_i (omega . r_i) - |omega|^2 r_ii``.
 
     Only the diagonal of the cross products is formed: the full ``(3, 3)`` cross products and
-    their diagonal cost the engines, vectorized over a time grid, about as much as the rest of the
-    sensor model."""
+    their diagonal, vectorized over the engines' time grid, were about a tenth of the 24 h
+    covariance's run."""
     rows = np.arange(3)
     tangential = omegadot_s[_NEXT] * lever_m[rows, _PREV] - omegadot_s[_PREV] * lever_m[rows, _NEXT]
     centripetal = omega_s * (lever_m @ omega_s) - jnp.dot(omega_s, omega_s) * jnp.diagonal(lever_m)
