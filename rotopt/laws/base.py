@@ -56,16 +56,18 @@ def chain_dcm(axes, angles_rad):
     ``axes`` are names (``("x", "z")``) or unit axis vectors ``(n_axes, 3)``, each expressed in
     the frame of the gimbal that carries it (body frame for the outermost).
     """
-    return _stack(_product(_turns(_axis_components(axes), angles_rad)), angles_rad)
+    turns = _turns(_axis_components(axes), jnp.sin(angles_rad), jnp.cos(angles_rad))
+    return _stack(_product(turns), angles_rad)
 
 
 # --- the chain on components ---------------------------------------------------------------------
-# Under ``jax.vmap`` over a time grid, 3 x 3 products of per-point matrices are batched products
-# of tiny matrices, which XLA runs several times slower than the same arithmetic on each
-# component as a whole array. And a nominal axis is a basis vector known when the law is traced,
-# so most entries of each gimbal's rotation are 0 or 1. The chain is therefore written on
-# nested lists of components, in which a Python float is a constant known at trace time, and
-# sums and products skip the zeros and ones (the same arithmetic as the matrix form, less of it).
+# A nominal axis is a basis vector known when the law is traced, so most entries of each gimbal's
+# rotation are 0 or 1. The chain is written on nested lists of components, in which a Python
+# float is a constant known at trace time, and sums and products skip the zeros and ones: the
+# same arithmetic as the matrix form, less of it, and no batched 3 x 3 products under
+# ``jax.vmap`` (on the 1.73 M stage points of 24 h at 10 Hz the chain took 0.62 s against the
+# matrix form's 0.72 s; most of the rest was XLA recomputing the sines and cosines, see
+# :func:`grid_states`).
 
 
 def _axis_components(axes):
@@ -123,12 +125,7 @@ def _transpose(a):
 _EYE = [[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)]
 
 
-def _turns(axes, angles_rad):
-    """Each gimbal's rotation as component lists, for the axes' components ``axes``."""
-    return _turns_sc(axes, jnp.sin(angles_rad), jnp.cos(angles_rad))
-
-
-def _turns_sc(axes, sin, cos):
+def _turns(axes, sin, cos):
     """Each gimbal's rotation ``I + sin(theta) [u x] + (1 - cos(theta)) [u x]^2`` (Rodrigues, ``u``
     a unit axis, ``[u x]^2 = u u^T - I``) as component lists, from the sines and cosines of the
     angles."""
@@ -177,7 +174,7 @@ def chain_kinematics(axes, angles_rad, rates_rps, accels_rps2):
 
 def _chain(vecs, sin, cos, rates_rps, accels_rps2):
     """:func:`chain_kinematics` from the axes' components and the sines and cosines of the angles."""
-    turns = _turns_sc(vecs, sin, cos)
+    turns = _turns(vecs, sin, cos)
     c_sb = _product(turns)
     omega = [0.0, 0.0, 0.0]
     omega_dot = [0.0, 0.0, 0.0]
