@@ -33,6 +33,12 @@ modulated remainder against the constant part. To cancel a tilt of ``u`` over a 
 the law would have to keep the cycle mean of ``C`` away from zero, and the gyro biases (sigma
 0.003 deg/h, against the 3 arcsec of ``u``) would then drift without bound.
 
+The symmetric part has no such integral. What the script measures for it besides its exact
+term is its cycle mean (:func:`cycle_mean_tilt`): the attitude error it leaves, averaged over
+one cycle, propagated as an initial attitude error (:func:`cycle_mean_equivalent`). That leaves
+out the periodic remainder, which the Schuler loop passes more of the longer the cycle is, so it
+is an estimate of the term, closer for short cycles.
+
 Run: ``python experiments/misalignment_limit.py [--hours 24] [--laws a,b] [--out DIR]``; writes
 ``misalignment_limit.json`` and prints a table.
 """
@@ -41,6 +47,7 @@ import argparse
 import sys
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -49,11 +56,12 @@ from rotopt import laws
 from rotopt.files import write_json
 from rotopt.imu import ImuErrors, gyro_matrix
 from rotopt.integrate import time_grid
+from rotopt.laws.base import chain_dcm
 from rotopt.motion import Stationary
 from rotopt.units import ARCSEC
 
-LAWS = ("none", "2axis-16pos", "2axis-8pos", "2axis-5min", "2axis-continuous", "2axis-calib",
-        "2axis-designed-nav", "2axis-designed-ship")  # fmt: skip
+LAWS = ("none", "2axis-16pos", "2axis-16pos-improved", "2axis-8pos", "2axis-5min", "2axis-continuous",
+        "2axis-calib", "2axis-designed-nav", "2axis-designed-ship")  # fmt: skip
 SAVE_DT_S = 600.0
 
 
@@ -110,11 +118,9 @@ def split(law, prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
     return out
 
 
-def attitude_equivalent(prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
-    """Expected horizontal error, m, of an initial attitude error distributed like the triad
-    rotation ``u`` (no rotation, no sensor error): per nav axis, and in total."""
-    sigma = _sigma(prior)
-    cov = sum(np.outer(u, u) for u in map(triad_rotation, part_bases()["skew"] * sigma))
+def _initial_attitude_m(cov, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
+    """Expected horizontal error, m, of an initial attitude error of covariance ``cov`` (rad^2,
+    navigation axes), no rotation and no sensor error."""
     w, v = np.linalg.eigh(cov)
     runs = []
     for k in range(3):
@@ -123,8 +129,63 @@ def attitude_equivalent(prior, motion, *, duration_s: float, dt_s: float = 1.0) 
         r = rotopt.propagate(laws.get("none"), ImuErrors(), motion, duration_s=duration_s, dt_s=dt_s,
                              save_dt_s=SAVE_DT_S, initial_error=jnp.asarray(x0))  # fmt: skip
         runs.append(np.asarray(r.horizontal_error_m))
-    h = np.stack(runs)
-    return {**_statistics(h), "u_sigma_arcsec": (np.sqrt(np.diag(cov)) / ARCSEC).tolist()}
+    return _statistics(np.stack(runs))
+
+
+def attitude_equivalent(prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
+    """Expected horizontal error, m, of an initial attitude error distributed like the triad
+    rotation ``u`` (no rotation, no sensor error): per nav axis, and in total."""
+    sigma = _sigma(prior)
+    cov = sum(np.outer(u, u) for u in map(triad_rotation, part_bases()["skew"] * sigma))
+    return {**_initial_attitude_m(cov, motion, duration_s=duration_s, dt_s=dt_s),
+            "u_sigma_arcsec": (np.sqrt(np.diag(cov)) / ARCSEC).tolist()}  # fmt: skip
+
+
+def cycle_mean_tilt(law, *, samples: int = 16384) -> np.ndarray:
+    """The cycle mean of the attitude error that the gyro axis angles leave, rad per rad:
+    ``(3, 6)``, navigation axes by the six angles of :func:`part_bases`.
+
+    On a fixed base, with the gimbal rate ``omega`` (sensor axes) much larger than the Earth's,
+    the gyros misread it by ``M omega`` and the attitude error is ``psi(t) = int_0^t C M omega``
+    (``C = C_s^b``, the law's orientation; the body frame held level). For the skew part of ``M``
+    the integral is ``C(0) u - C(t) u`` on every path (module docstring); for the symmetric part
+    it depends on the path, and nothing makes its cycle mean vanish. A law that returns to its
+    start with no net kick repeats ``psi`` every cycle, so the cycle mean is a constant attitude
+    error from the first turns on, which the Schuler loop turns into position error like an
+    initial one. Midpoint rule on ``samples`` points of one cycle.
+    """
+    period = float(law.period_s)
+    if not np.isfinite(period):
+        raise ValueError(f"law: a cycle mean needs a periodic law, got period {period} s")
+    t = (jnp.arange(samples, dtype=float) + 0.5) * (period / samples)
+    angles, rates = jax.vmap(law.angle_jets)(t)[:2]
+
+    def orientation_and_rate(a, r):
+        c, dc = jax.jvp(lambda x: chain_dcm(law.axes, x), (a,), (r,))
+        w = c.T @ dc  # [omega x], sensor axes
+        return c, jnp.stack([w[2, 1], w[0, 2], w[1, 0]])
+
+    c, omega = jax.vmap(orientation_and_rate)(angles, rates)
+    cols = []
+    for e in np.eye(6):
+        m = gyro_matrix(ImuErrors(gyro_axis_rad=jnp.asarray(e)))
+        rate = jnp.einsum("nij,jk,nk->ni", c, m, omega) * (period / samples)
+        psi = jnp.cumsum(rate, axis=0) - 0.5 * rate  # at the sample midpoints
+        cols.append(np.asarray(jnp.mean(psi, axis=0)))
+    return np.stack(cols, axis=1)
+
+
+def cycle_mean_equivalent(law, prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
+    """Expected horizontal error, m, of an initial attitude error distributed like the cycle mean
+    of :func:`cycle_mean_tilt`, for the skew and the symmetric part of the gyro axis angles
+    (``{"skew": {...}, "symmetric": {...}}``, each with ``final_m``, ``rms_m`` and
+    ``tilt_sigma_arcsec``, the RSS of the cycle mean's two tilts)."""
+    sigma, tilt, out = _sigma(prior), cycle_mean_tilt(law), {}
+    for part, basis in part_bases().items():
+        cov = sigma**2 * tilt @ basis.T @ basis @ tilt.T
+        out[part] = {**_initial_attitude_m(cov, motion, duration_s=duration_s, dt_s=dt_s),
+                     "tilt_sigma_arcsec": float(np.sqrt(cov[0, 0] + cov[1, 1]) / ARCSEC)}  # fmt: skip
+    return out
 
 
 def excess(law, prior, motion, floor_final_m: float, *, duration_s: float) -> dict:
@@ -149,8 +210,11 @@ def run(names=LAWS, *, hours: float = 24.0, lat_deg: float = 58.0) -> dict:
     for name in names:
         law = laws.get(name)
         law = laws.sample(law, duration_s=duration_s, dt_s=1.0) if law.axes else law
-        rows.append({"law": name, **split(law, prior, motion, duration_s=duration_s),
-                     **excess(law, prior, motion, floor_final, duration_s=duration_s)})  # fmt: skip
+        row = {"law": name, **split(law, prior, motion, duration_s=duration_s),
+               **excess(law, prior, motion, floor_final, duration_s=duration_s)}
+        if law.axes and np.isfinite(float(laws.get(name).period_s)):  # a cycle to average over
+            row["cycle_mean"] = cycle_mean_equivalent(laws.get(name), prior, motion, duration_s=duration_s)
+        rows.append(row)
     record = {
         "conditions": dict(grade="navigation", lat_deg=lat_deg, hours=hours, dt_s=1.0, motion="fixed"),
         "floor_final_m": floor_final,
@@ -169,12 +233,13 @@ def format_table(record: dict) -> str:
     eq = record["attitude_equivalent"]
     lines = [
         "| law | excess at the end, m | gyro axis term, m | skew part (triad rotation), m "
-        "| symmetric part, m |",
-        "|---|--:|--:|--:|--:|",
+        "| symmetric part, m | symmetric part from its cycle mean, m |",
+        "|---|--:|--:|--:|--:|--:|",
     ]
     for r in record["laws"]:
+        mean = f"{r['cycle_mean']['symmetric']['final_m']:.1f}" if "cycle_mean" in r else "-"
         lines.append(f"| {r['law']} | {r['excess_final_m']:.1f} | {r['gyro_axis_final_m']:.1f} | "
-                     f"{r['skew']['final_m']:.1f} | {r['symmetric']['final_m']:.1f} |")  # fmt: skip
+                     f"{r['skew']['final_m']:.1f} | {r['symmetric']['final_m']:.1f} | {mean} |")  # fmt: skip
     lines.append(f"\nInitial attitude error like the triad rotation, no rotation: {eq['final_m']:.1f} m "
                  f"at the end, {eq['rms_m']:.1f} m RMS over the horizon.")  # fmt: skip
     if "target" in record:

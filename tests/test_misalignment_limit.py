@@ -6,8 +6,14 @@ import importlib.util
 import json
 import pathlib
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
+
+from rotopt import laws
+from rotopt.imu import ImuErrors, gyro_matrix
+from rotopt.laws.base import chain_dcm
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -31,6 +37,44 @@ def test_the_parts_split_the_six_angles_into_a_rotation_and_a_non_orthogonality(
         np.testing.assert_allclose(ml.triad_rotation(b), 0.0, atol=1e-15)
     u = np.stack([ml.triad_rotation(b) for b in bases["skew"]])
     np.testing.assert_allclose(u.T @ u, np.eye(3) / 2.0, atol=1e-12)  # each axis s / sqrt(2)
+
+
+SAMPLES = 16384
+
+
+def _grid(law):
+    period = float(law.period_s)
+    return (jnp.arange(SAMPLES, dtype=float) + 0.5) * (period / SAMPLES)
+
+
+def test_the_cycle_mean_about_one_axis_is_the_closed_form():
+    """About one axis ``z`` from angle 0, ``int_0^t C M omega = sin(theta) v + (1 - cos(theta)) z x v``
+    with ``v = M z`` (Rodrigues; ``z . v = 0`` for axis angles), so the cycle mean is
+    ``mean(sin) v + (1 - mean(cos)) z x v``, from the law's angles alone."""
+    law = laws.get("1axis-4pos", dwell_s=30.0)
+    theta = np.asarray(jax.vmap(law.angles_rad)(_grid(law)))[:, 0]
+    s_bar, c_bar = np.mean(np.sin(theta)), np.mean(np.cos(theta))
+    z = np.array([0.0, 0.0, 1.0])
+    expected = []
+    for e in np.eye(6):
+        v = np.asarray(gyro_matrix(ImuErrors(gyro_axis_rad=jnp.asarray(e)))) @ z
+        expected.append(s_bar * v + (1.0 - c_bar) * np.cross(z, v))
+    assert 0.2 < 1.0 - c_bar  # the law spends time away from its start
+    tilt = ml.cycle_mean_tilt(law, samples=SAMPLES)
+    np.testing.assert_allclose(tilt, np.stack(expected, axis=1), atol=1e-9)
+
+
+def test_the_skew_parts_cycle_mean_is_the_triad_rotation_less_its_modulated_part():
+    """``psi = C(0) u - C(t) u`` on every path: the cycle mean is ``u - mean(C) u`` (``C(0) = I``),
+    for a law that cancels the biases (``2axis-16pos``, mean ``C`` zero) and one that does not."""
+    for name in ("2axis-16pos", "2axis-calib"):
+        law = laws.get(name)
+        orientation = jax.vmap(lambda t: chain_dcm(law.axes, law.angles_rad(t)))(_grid(law))
+        mean_c = np.mean(np.asarray(orientation), axis=0)
+        tilt = ml.cycle_mean_tilt(law, samples=SAMPLES)
+        for b in ml.part_bases()["skew"]:
+            u = ml.triad_rotation(b)
+            np.testing.assert_allclose(tilt @ b, u - mean_c @ u, atol=1e-6, err_msg=name)  # 3.6e-7 measured
 
 
 @pytest.fixture(scope="module")
@@ -73,3 +117,15 @@ def test_a_horizon_off_the_saving_grid_exits_2(capsys):
         ml.main(["--hours", "0.2"])
     assert e.value.code == 2
     assert "--hours" in capsys.readouterr().err
+
+
+def test_the_symmetric_part_is_about_what_its_cycle_mean_costs(record):
+    """Second method for the non-orthogonality: its cycle-mean attitude error, propagated as an
+    initial one with no rotation, against the symmetric part propagated through the law (2 h, RMS
+    over the horizon; 324.1 against 321.1 m for 2axis-16pos, 157.9 against 133.1 m for the design,
+    measured 2026-12-20). The two laws' symmetric parts differ by 2.1 times, the tolerance 25 %."""
+    rows = {r["law"]: r for r in record["laws"]}
+    for name in ("2axis-16pos", "2axis-designed-nav"):
+        exact, from_mean = rows[name]["symmetric"]["rms_m"], rows[name]["cycle_mean"]["symmetric"]["rms_m"]
+        assert exact == pytest.approx(from_mean, rel=0.25), name
+    assert "cycle_mean" not in rows["none"]
