@@ -56,7 +56,7 @@ from rotopt import laws
 from rotopt.files import write_json
 from rotopt.imu import ImuErrors, gyro_matrix
 from rotopt.integrate import time_grid
-from rotopt.laws.base import chain_dcm
+from rotopt.laws.base import chain_kinematics
 from rotopt.motion import Stationary
 from rotopt.units import ARCSEC
 
@@ -158,14 +158,8 @@ def cycle_mean_tilt(law, *, samples: int = 16384) -> np.ndarray:
     if not np.isfinite(period):
         raise ValueError(f"law: a cycle mean needs a periodic law, got period {period} s")
     t = (jnp.arange(samples, dtype=float) + 0.5) * (period / samples)
-    angles, rates = jax.vmap(law.angle_jets)(t)[:2]
-
-    def orientation_and_rate(a, r):
-        c, dc = jax.jvp(lambda x: chain_dcm(law.axes, x), (a,), (r,))
-        w = c.T @ dc  # [omega x], sensor axes
-        return c, jnp.stack([w[2, 1], w[0, 2], w[1, 0]])
-
-    c, omega = jax.vmap(orientation_and_rate)(angles, rates)
+    jets = jax.vmap(law.angle_jets)(t)
+    c, omega, _ = jax.vmap(lambda *j: chain_kinematics(law.axes, *j))(*jets)  # C_s^b, omega_bs^s
     cols = []
     for e in np.eye(6):
         m = gyro_matrix(ImuErrors(gyro_axis_rad=jnp.asarray(e)))
@@ -208,12 +202,12 @@ def run(names=LAWS, *, hours: float = 24.0, lat_deg: float = 58.0) -> dict:
     equivalent = attitude_equivalent(prior, motion, duration_s=duration_s)
     rows = []
     for name in names:
-        law = laws.get(name)
-        law = laws.sample(law, duration_s=duration_s, dt_s=1.0) if law.axes else law
+        named = laws.get(name)
+        law = laws.sample(named, duration_s=duration_s, dt_s=1.0) if named.axes else named
         row = {"law": name, **split(law, prior, motion, duration_s=duration_s),
                **excess(law, prior, motion, floor_final, duration_s=duration_s)}
-        if law.axes and np.isfinite(float(laws.get(name).period_s)):  # a cycle to average over
-            row["cycle_mean"] = cycle_mean_equivalent(laws.get(name), prior, motion, duration_s=duration_s)
+        if named.axes and np.isfinite(float(named.period_s)):  # a cycle to average over
+            row["cycle_mean"] = cycle_mean_equivalent(named, prior, motion, duration_s=duration_s)
         rows.append(row)
     record = {
         "conditions": dict(grade="navigation", lat_deg=lat_deg, hours=hours, dt_s=1.0, motion="fixed"),
