@@ -242,8 +242,10 @@ def floor_of(prior, base, gimbal_axes, duration_s: float) -> tuple[float, float]
 
 def verdict(law, prior, base, floor, duration_s: float) -> dict:
     """Final and RMS-over-horizon expected error (every term, 1 s steps), their excess over
-    ``floor`` (:func:`floor_of`), and the five largest terms at the end, m."""
-    r = rotopt.covariance(law, prior, base, duration_s=duration_s, dt_s=1.0, save_dt_s=600.0)
+    ``floor`` (:func:`floor_of`), and the five largest terms at the end, m (the law sampled on
+    the 1 s grid: one compiled covariance for every law judged, :func:`rotopt.objectives.for_report`)."""
+    judged = ob.for_report(law, duration_s, 1.0)
+    r = rotopt.covariance(judged, prior, base, duration_s=duration_s, dt_s=1.0, save_dt_s=600.0)
     h = np.asarray(r.horizontal_rms_m)
     rms, final = float(np.sqrt(np.mean(h**2))), float(h[-1])
     floor_rms, floor_final = floor
@@ -275,7 +277,7 @@ def calib_verdict(law, prior, base) -> dict:
     """Time until all 21 coefficients are good (``None``: not within 24 h), the slowest, and
     the time of each gyro bias, h (:data:`CALIB_VERDICT`)."""
     cal = calibration(law, prior, base, **CALIB_VERDICT)
-    r = cal.filter(law)
+    r = cal.filter(ob.for_report(law, cal.duration_s, cal.dt_s))
     idx = cal.model.coefficient_index
     ttg = rotopt.observability.time_to_good(r)[idx] / 3600.0
     labels = [r.labels[i] for i in idx]

@@ -50,6 +50,7 @@ from rotopt.imu import ImuErrors, ImuPrior, to_vector
 from rotopt.integrate import MAX_BLOCK_STEPS, rk4_affine, rk4_lyapunov_forcing_blocks, scan_grid, time_grid
 from rotopt.kinematics import grid_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
+from rotopt.laws.sampled import engine_law
 from rotopt.motion import AbstractMotion, Stationary
 from rotopt.states import Vertical, vertical_mask
 from rotopt.units import ARCSEC
@@ -443,8 +444,8 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
     the intervals."""
     n_steps = n_intervals * steps
     kins = []
-    for law in model.laws:
-        kin, pos_after = grid_kinematics(model.motion, law, pos, k0 * steps, n_steps, dt)
+    for law in model.laws:  # a sampled law's gimbal states alone (rotopt.laws.sample)
+        kin, pos_after = grid_kinematics(model.motion, engine_law(law), pos, k0 * steps, n_steps, dt)
         kins.append(kin)
     perm, n_nav = _nav_first(model)
     a, q = stages(jax.vmap(lambda *ks: model.system(ks))(*kins))

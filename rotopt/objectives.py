@@ -4,6 +4,9 @@ Each objective is an :class:`equinox.Module` whose ``__call__(law)`` is a scalar
 (traceable: it runs under ``jax.jit``, ``jax.vmap`` over a batch of laws and ``jax.grad`` in the
 law's parameters) and whose ``values(law)`` is a dict of report numbers (concrete, not for
 tracing). The vehicle motion, the sensor prior and the horizon are fields of the objective.
+The reports of :class:`Navigation` and :class:`Calibration` run a law with gimbals sampled on
+their grid (:func:`for_report`): the same numbers, and one compiled kernel for every law a
+report compares, where each law family would compile its own.
 
 * :class:`Navigation`: the expected horizontal position error of a prior (exact linear
   covariance, :func:`rotopt.covariance` with ``terms=False``), at the final time or as the RMS
@@ -47,6 +50,7 @@ from rotopt.kinematics import kinematics
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.laws.fixed import NoRotation
 from rotopt.laws.profile import move_duration_s
+from rotopt.laws.sampled import SampledLaw, sample
 from rotopt.metrics import horizontal_error_quantiles
 from rotopt.motion import TURN_RAMP_S, AbstractMotion, Ship, Stationary
 from rotopt.observability import GRADES, time_to_good
@@ -67,6 +71,19 @@ the magnitude of the final horizontal error (the cycle objectives offer :data:`S
 def _check_law(law):
     if not isinstance(law, AbstractRotationLaw):
         raise ValueError(f"law: expected a rotation law, got {type(law).__name__}")
+
+
+def for_report(law, duration_s: float, dt_s: float):
+    """``law`` as the reports (``values``, ``series_and_values``, ``sigma_and_values``) run it:
+    sampled on the engines' grid of the horizon (:func:`rotopt.laws.sample`, the same gimbal
+    states at every RK4 stage, so the same numbers to rounding) when it has gimbals, so every
+    law compared on one horizon runs through one compiled covariance or filter instead of one
+    per law family; a law without gimbals, or one sampled already, as it is. Not for
+    ``__call__``: a sampled law is not differentiable in the law's parameters."""
+    _check_law(law)
+    if not law.axes or isinstance(law, SampledLaw):
+        return law
+    return sample(law, duration_s=duration_s, dt_s=dt_s)
 
 
 def _check_common(prior, motion):
@@ -175,9 +192,8 @@ class Navigation(eqx.Module):
 
     def series_and_values(self, law):
         """``((t_s, horizontal_rms_m), values)``: :meth:`series_m` and :meth:`values` from one
-        covariance."""
-        _check_law(law)
-        r = self._result(law)
+        covariance (the law sampled on the horizon's grid, :func:`for_report`)."""
+        r = self._result(for_report(law, self.duration_s, self.dt_s))
         h = r.horizontal_rms_m
         q = horizontal_error_quantiles(r.horizontal_cov_m2[-1], self.quantile)
         out = {"rms_m": float(_statistic(h, "rms")), "final_m": float(h[-1]), "final_quantile_m": float(q)}
@@ -879,7 +895,9 @@ class Calibration(eqx.Module):
         return r.t_s, r.sigma_ratio[:, self.model.coefficient_index]
 
     def __call__(self, law):
-        t, sig = self.sigma(law)
+        return self._surrogate_h(*self.sigma(law))
+
+    def _surrogate_h(self, t, sig):
         worst = self.tau * jax.nn.logsumexp(jnp.log(sig[1:]) / self.tau, axis=1)
         gap = (worst - math.log(GRADES[0][1])) / self.tau_t
         soft_time_h = jnp.sum(jax.nn.sigmoid(gap) * jnp.diff(t)) / 3600.0
@@ -890,15 +908,20 @@ class Calibration(eqx.Module):
     def values(self, law) -> dict:
         """``surrogate_h`` (``__call__``), ``time_to_good_h`` (slowest chosen coefficient; ``None`` if never
         good in the window), ``slowest`` (its label) and ``final_sigma`` (label -> sigma_k)."""
-        _check_law(law)
-        r = self.filter(law)
+        return self.sigma_and_values(law)[1]
+
+    def sigma_and_values(self, law):
+        """``((t_s, sigma_k), values)``: :meth:`sigma` and :meth:`values` from one run of the
+        channel (the law sampled on the window's grid, :func:`for_report`)."""
+        r = self.filter(for_report(law, self.duration_s, self.dt_s))
         idx = self.model.coefficient_index
+        t, sig = r.t_s, r.sigma_ratio[:, idx]
         ttg = time_to_good(r)[idx]
         labels = [r.labels[i] for i in idx]
         final = np.asarray(r.sigma_ratio[-1])[idx]
         slowest = int(np.argmax(np.where(np.isnan(ttg), np.inf, ttg)))
-        return {
-            "surrogate_h": float(self(law)),
+        return (t, sig), {
+            "surrogate_h": float(self._surrogate_h(t, sig)),
             "time_to_good_h": None if np.isnan(ttg).any() else float(np.max(ttg)) / 3600.0,
             "slowest": labels[slowest],
             "final_sigma": {k: float(v) for k, v in zip(labels, final)},

@@ -10,6 +10,7 @@ import pytest
 import rotopt
 from rotopt import laws
 from rotopt.laws import library
+from rotopt.objectives import for_report
 
 DESIGNED = sorted(p.stem for p in library.DESIGNED_DIR.glob("*.json"))
 BASE = rotopt.motion.Stationary(lat_deg=58.0)
@@ -35,6 +36,9 @@ def test_designed_law_is_a_closed_flip_law_within_the_limits(name):
 
 
 def _final_and_rms(law, hours=24.0):
+    """Final and RMS-over-the-day expected error, m; the law sampled on the 1 s grid (one
+    compiled covariance for every law compared, rotopt.objectives.for_report)."""
+    law = for_report(law, hours * 3600.0, 1.0)
     r = rotopt.covariance(law, PRIOR, BASE, duration_s=hours * 3600.0, dt_s=1.0, save_dt_s=600.0, terms=False)
     h = np.asarray(r.horizontal_rms_m)
     return float(h[-1]), float(np.sqrt(np.mean(h**2)))
@@ -63,6 +67,7 @@ def test_dual_axis_design_beats_the_library_by_the_covariance():
 def _time_to_all_good_h(law, hours=16.0):
     """Fixed site every 10 s (rotopt observe's reference), the 21 standard coefficients, 5 s
     steps (the same times as 1 s steps to the 300 s saving): the slowest first good time, h."""
+    law = for_report(law, hours * 3600.0, 5.0)  # one compiled filter for every law compared
     model = rotopt.kalman.CalibrationModel(law, BASE, PRIOR, fields=rotopt.kalman.STANDARD,
                                            reference=rotopt.kalman.FixedSite(interval_s=10.0))  # fmt: skip
     r = rotopt.kalman.covariance_channel(model, duration_s=hours * 3600.0, dt_s=5.0, save_dt_s=300.0)
@@ -110,7 +115,7 @@ def test_ship_design_beats_the_fixed_base_design_on_the_ship():
                                    save_dt_s=600.0).horizontal_rms_m  # fmt: skip
     excess = {}
     for name in ("2axis-designed-ship", "2axis-designed-nav", "2axis-8pos"):
-        r = rotopt.covariance(laws.get(name), PRIOR, ship, duration_s=86400.0, dt_s=1.0, save_dt_s=600.0,
-                              terms=False)  # fmt: skip
+        law = for_report(laws.get(name), 86400.0, 1.0)  # one compiled covariance for the three
+        r = rotopt.covariance(law, PRIOR, ship, duration_s=86400.0, dt_s=1.0, save_dt_s=600.0, terms=False)
         excess[name] = float(rotopt.excess_m(float(r.horizontal_rms_m[-1]), float(floor[-1])))
     assert excess["2axis-designed-ship"] < excess["2axis-designed-nav"] < excess["2axis-8pos"], excess

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 import rotopt
-from rotopt import laws, motion
+from rotopt import kalman, laws, motion
 from rotopt.expected_error import _covariance
+from rotopt.kalman import _run
 from rotopt.propagator import _propagate
 
 PRIOR = rotopt.imu.grade("navigation")
@@ -69,6 +70,24 @@ def test_sampled_laws_share_one_compiled_kernel_whatever_their_gimbals():
         rotopt.propagate(sampled, PRIOR.std, SITE, save_dt_s=30.0, **grid)
     assert _covariance._cached._cache_size() == cov_before
     assert _propagate._cached._cache_size() == prop_before
+
+
+def test_the_filter_gives_the_same_sigmas_on_a_sampled_law_and_compiles_once():
+    """The covariance channel (:func:`rotopt.kalman.covariance_channel`) reads a sampled law's
+    gimbal states alone: the same sigma_k as on the law, and one compiled filter for another
+    family on the same grid (what the reports of rotopt.objectives rely on)."""
+
+    def sigma(law):
+        model = kalman.CalibrationModel(law, SITE, PRIOR, reference=kalman.FixedSite(interval_s=10.0))
+        return np.asarray(kalman.covariance_channel(model, duration_s=HORIZON_S, dt_s=1.0).sigma_ratio)
+
+    law = _short("2axis-16pos")
+    want = sigma(law)
+    np.testing.assert_allclose(sigma(laws.sample(law, duration_s=HORIZON_S, dt_s=1.0)), want, rtol=1e-10)
+    assert float(np.min(want[-1])) < 0.9  # the filter has learned something in 120 s
+    before = _run._cached._cache_size()
+    sigma(laws.sample(laws.get("2axis-calib", dwell_s=12.0), duration_s=HORIZON_S, dt_s=1.0))
+    assert _run._cached._cache_size() == before
 
 
 @pytest.mark.parametrize(

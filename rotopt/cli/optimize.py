@@ -381,12 +381,11 @@ def run(args) -> int:
                                     f"expected RMS horizontal error, {prior.name} grade, "
                                     "fixed base")  # fmt: skip
     if args.objective in ("calib", "both"):
-        values["calib"] = calib.values(law)
-        curves = [("designed", *calib.sigma(law))]
+        (t, sg), values["calib"] = calib.sigma_and_values(law)
+        curves = [("designed", t, sg)]
         for name in CALIB_BASELINES:
-            other = laws.get(name)
-            compared.setdefault(name, {})["calib"] = calib.values(other)
-            curves.append((name, *calib.sigma(other)))
+            (t, sg), compared.setdefault(name, {})["calib"] = calib.sigma_and_values(laws.get(name))
+            curves.append((name, t, sg))
         plots.design_sigma(
             [(n, np.asarray(t), np.max(np.asarray(sg), axis=1)) for n, t, sg in curves],
             out / "sigma_k.png",
