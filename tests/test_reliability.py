@@ -5,6 +5,8 @@ atomic writes that survive a crash."""
 import json
 import math
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -397,3 +399,32 @@ def test_docs_figures_script_copies_the_compare_figures(tmp_path, monkeypatch):
     assert sorted(p.name for p in written) == ["position_error.png", "term_budget.png"]
     for p in written:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --- compilation cache ------------------------------------------------------------------------------
+
+_CACHE_USER = """
+import warnings
+warnings.filterwarnings("error", message=".*persistent compilation cache.*")
+import jax, jax.numpy as jnp
+from rotopt import cli
+cli.use_compilation_cache()
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+jax.block_until_ready(jax.jit(lambda a: jnp.sin(a) @ a.T + jnp.cos(a).sum())(jnp.ones((64, 64))))
+"""
+
+
+def test_the_compile_cache_is_locked_and_takes_entries_of_an_unbounded_one(tmp_path):
+    """rotopt bounds JAX's persistent cache, so JAX reads and writes it under a file lock (two
+    commands at once never read a half-written entry); an entry left by an unbounded cache (no
+    access-time file, which the bound's eviction reads) neither fails nor warns."""
+    (tmp_path / "left-by-an-older-rotopt-cache").write_bytes(b"\x00" * 64)
+    env = dict(os.environ, ROTOPT_CACHE_DIR=str(tmp_path), JAX_PLATFORMS="cpu")
+    run = subprocess.run([sys.executable, "-c", _CACHE_USER], env=env, capture_output=True, text=True,
+                         timeout=300)  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    entries = sorted(tmp_path.glob("*-cache"))
+    assert len(entries) >= 2  # the program compiled here was written
+    assert (tmp_path / ".lockfile").exists()
+    for entry in entries:
+        assert entry.with_name(entry.name.removesuffix("-cache") + "-atime").exists(), entry.name
