@@ -918,7 +918,7 @@ class Calibration(eqx.Module):
         t, sig = r.t_s, r.sigma_ratio[:, idx]
         ttg = time_to_good(r)[idx]
         labels = [r.labels[i] for i in idx]
-        final = np.asarray(r.sigma_ratio[-1])[idx]
+        final = np.asarray(sig[-1])
         slowest = int(np.argmax(np.where(np.isnan(ttg), np.inf, ttg)))
         return (t, sig), {
             "surrogate_h": float(self._surrogate_h(t, sig)),
