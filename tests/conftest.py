@@ -1,13 +1,28 @@
-"""Test configuration: float64 with strict dtype and rank promotion, as in diffrax's suite."""
+"""Test configuration: float64 with strict dtype and rank promotion, as in diffrax's suite, and
+XLA's classic CPU emitters (:data:`FAST_COMPILE_FLAG`)."""
 
-import jax
+import os
+
+FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
+"""The tests compile with XLA's classic CPU fusion emitters instead of its newer (MLIR) ones,
+unless ``XLA_FLAGS`` already names the option. Compiling is most of the suite's time (a
+whole-suite run of 2026-12-23: 2134 s of backend compiling, 483 s of tracing and lowering, in
+3153 s of tests), and the classic emitters compile the engines' kernels 30-50 % faster
+(``_propagate`` 4.6 -> 2.6 s, ``_covariance`` 6.4 -> 4.5 s, ``_simulate`` 11 -> 5.6 s, a 2axis
+law on a ship) to the same numbers (every printed digit). Users' runs keep XLA's default: on
+24 h horizons its kernels run faster (``rotopt bench``: covariance 1.05 s against 1.45 s).
+Set before JAX starts its CPU backend, which reads ``XLA_FLAGS`` once; the xdist workers and
+the subprocesses that tests start (notebook kernels, benchmark workers) inherit it."""
+if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE_FLAG}".strip()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 
-import os  # noqa: E402
 import shutil  # noqa: E402
 import tempfile  # noqa: E402
 
