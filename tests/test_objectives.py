@@ -227,9 +227,10 @@ def test_cycle_response_is_the_deterministic_covariance(name):
     t_ref, h_ref = nav.series_m(law)
     np.testing.assert_allclose(np.asarray(t), np.asarray(t_ref))
     np.testing.assert_allclose(np.asarray(h)[1:], np.asarray(h_ref)[1:], rtol=5e-3)
-    for stat in ob.STATISTICS:
-        one = ob.CycleResponse(prior, BASE, duration_s=4 * 3600.0, n_samples=4096, statistic=stat)
-        assert float(eqx.filter_jit(one)(law)) == pytest.approx(float(ob._statistic(h_ref, stat)), rel=5e-3)
+    # The objective's value is its statistic of that series (one statistic compiled: each is a
+    # static field, and a program of its own).
+    one = ob.CycleResponse(prior, BASE, duration_s=4 * 3600.0, n_samples=4096, statistic="both")
+    assert float(eqx.filter_jit(one)(law)) == pytest.approx(float(ob._statistic(h_ref, "both")), rel=5e-3)
 
 
 def test_calibration_gradient_and_exact_time():
