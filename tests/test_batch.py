@@ -74,7 +74,8 @@ _TWO_DEVICES = textwrap.dedent(
 
 
 def test_two_devices_give_the_numbers_of_one():
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2".strip()
+    env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")  # the suite's own flags kept
     out = subprocess.run([sys.executable, "-c", _TWO_DEVICES], env=env, capture_output=True, text=True,
                          timeout=600, check=False)  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
