@@ -41,27 +41,6 @@ def rk4_step(rhs, y, dt):
     return jax.tree.map(lambda yi, a, b, c, d: yi + dt / 6 * (a + 2 * b + 2 * c + d), y, k1, k2, k3, k4)
 
 
-def scan_saved(step, carry0, n_saves, save_every, save):
-    """Apply ``carry = step(k, carry)`` for ``k = 0 .. n_saves * save_every - 1``.
-
-    Returns ``save(carry)`` stacked at the start and after every ``save_every`` steps
-    (``n_saves + 1`` entries) and the final carry.
-    """
-
-    @jax.checkpoint
-    def chunk(carry, i):
-        def inner(c, j):
-            return step(i * save_every + j, c), None
-
-        carry, _ = jax.lax.scan(inner, carry, jnp.arange(save_every))
-        return carry, save(carry)
-
-    final, saved = jax.lax.scan(chunk, carry0, jnp.arange(n_saves))
-    first = save(carry0)
-    stacked = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b], axis=0), first, saved)
-    return stacked, final
-
-
 def time_grid(duration_s, dt_s, save_dt_s=None):
     """Validate a horizon and return ``(n_saves, save_every)`` as Python ints.
 

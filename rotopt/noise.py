@@ -10,7 +10,8 @@ rate random walk, per sensor axis, gyros then accelerometers (``(6,)``, SI units
 :class:`NoiseModel` draws one realization sample by sample: :meth:`NoiseModel.init` gives the
 bias states at ``t = 0`` (the Gauss-Markov biases stationary, the random walks zero) and
 :meth:`NoiseModel.step` the noise held over one sample and the states after it (the exact
-discretization of the Gauss-Markov process). Build one with :attr:`rotopt.ImuErrors.noise`.
+discretization of the Gauss-Markov process), :meth:`NoiseModel.steps` the same over many
+samples at once. Build one with :attr:`rotopt.ImuErrors.noise`.
 """
 
 import equinox as eqx
@@ -53,9 +54,28 @@ class NoiseModel(eqx.Module):
         """The noise held over sample ``k`` of length ``dt`` (s), ``(6,)``, and the bias states after
         it. The sample's normal draws come from ``fold_in(key, k)``, so any sample can be drawn
         on its own."""
+        return self._advance(dt, state, _draws(key, k))
+
+    def steps(self, key, ks, dt, state: NoiseState) -> tuple[NoiseState, Float[Array, "n 6"]]:
+        """:meth:`step` over the consecutive samples ``ks`` ``(n,)``: the bias states after the
+        last and the noise held over each, ``(n, 6)``; the same numbers. The draws are made at
+        once (vectorized), only the bias recursion is sequential."""
+
+        def advance(state, xi):
+            held, state = self._advance(dt, state, xi)
+            return state, held
+
+        return jax.lax.scan(advance, state, jax.vmap(_draws, in_axes=(None, 0))(key, ks))
+
+    def _advance(self, dt, state, xi):
         gm, rw = state
-        xi = jax.random.normal(jax.random.fold_in(key, k), (3, 6))
         held = self.white / jnp.sqrt(dt) * xi[0] + gm + rw
         a = jnp.exp(-dt / self.tau_s)
         gm = a * gm + self.sigma * jnp.sqrt(1.0 - a**2) * xi[1]
         return held, (gm, rw + self.rrw * jnp.sqrt(dt) * xi[2])
+
+
+def _draws(key, k):
+    """The ``(3, 6)`` standard normal draws of sample ``k``: white noise, Gauss-Markov and
+    random-walk increments."""
+    return jax.random.normal(jax.random.fold_in(key, k), (3, 6))

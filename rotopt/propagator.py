@@ -104,12 +104,7 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical, 
         if key is None:
             held = jnp.zeros((n, 6))
         else:
-
-            def sample(state, k):
-                held, state = noise.step(key, k, dt, state)
-                return state, held
-
-            biases, held = jax.lax.scan(sample, biases, k0 + jnp.arange(n))
+            biases, held = noise.steps(key, k0 + jnp.arange(n), dt, biases)
         u = stages(forcing(errors, kin)) * mask[None, None, :]
         if key is not None:  # the noise sample is held over its step, end point included
             u = u + (stages(noise_input(kin, mask)) @ held[:, None, :, None])[..., 0]

@@ -35,7 +35,7 @@ from jaxtyping import Array, Float
 from rotopt import earth
 from rotopt.error_dynamics import position_error_enu_m
 from rotopt.imu import ImuErrors
-from rotopt.integrate import scan_saved, time_grid
+from rotopt.integrate import scan_grid, time_grid
 from rotopt.kinematics import kinematics, position_rate
 from rotopt.laws.base import AbstractRotationLaw, MisalignedGimbals, chain_dcm
 from rotopt.motion import AbstractMotion
@@ -174,26 +174,55 @@ def true_sensor_errors(errors: ImuErrors, w, w_dot, f, f_dot, C_sb, C_sn):
     return gyro, accel
 
 
-def _sample(motion, law, errors, t0, dt, pos0, noise):
-    """One IMU interval: ideal and corrupted ``(dtheta_rad, dvel_mps)``, and the true position
-    at its end."""
+def _truth(motion, law, errors, pos0, s0, n, dt, held):
+    """The ``n`` IMU intervals of length ``dt`` (s) from sample ``s0`` (may be traced): ideal and
+    corrupted ``(dtheta_rad, dvel_mps)``, ``(n, 3)`` each, and the true position at the end of
+    each interval, ``(n, 3)``; ``held`` ``(n, 6)`` is the noise held over each interval.
+
+    The truth at the ``3 n`` Gauss nodes is evaluated at once (vectorized); only the true
+    position, three numbers an interval, is advanced sequentially: each interval's node
+    positions are predicted with the velocity at its start, and the position is advanced by the
+    quadrature of the position rates at the nodes."""
     frac = jnp.asarray(_GAUSS_X)
     w = jnp.asarray(_GAUSS_W) * dt
-    rate0 = position_rate(pos0[0], pos0[2], motion.velocity_enu_mps(t0))
-    node_pos = pos0[None, :] + (frac * dt)[:, None] * rate0[None, :]
+    starts = (s0 + jnp.arange(n)).astype(float) * dt
+    nodes = starts[:, None] + frac[None, :] * dt
+
+    def advance(pos, v):
+        v_start, v_nodes = v
+        rate0 = position_rate(pos[0], pos[2], v_start)
+        node_pos = pos[None, :] + (frac * dt)[:, None] * rate0[None, :]
+        rates = jax.vmap(position_rate)(node_pos[:, 0], node_pos[:, 2], v_nodes)
+        pos_end = pos + w @ rates
+        return pos_end, (node_pos, pos_end)
+
+    velocity = jax.vmap(motion.velocity_enu_mps)
+    _, (node_pos, pos_end) = jax.lax.scan(advance, pos0, (velocity(starts), jax.vmap(velocity)(nodes)))
 
     def node(tt, p):
         # The truth and its time derivative (tangent) at one quadrature node.
         return jax.jvp(lambda u: kinematics(motion, law, u, p[0], p[2]), (tt,), (jnp.ones_like(tt),))
 
-    kin, kin_dot = jax.vmap(node)(t0 + frac * dt, node_pos)
+    kin, kin_dot = jax.vmap(node)(nodes.reshape(-1), node_pos.reshape(-1, 3))
     dw, df = jax.vmap(true_sensor_errors, in_axes=(None, 0, 0, 0, 0, 0, 0))(
         errors, kin.omega_s_rps, kin_dot.omega_s_rps, kin.f_s_mps2, kin_dot.f_s_mps2, kin.C_sb, kin.C_sn
     )
-    ideal = (w @ kin.omega_s_rps, w @ kin.f_s_mps2)
-    corrupted = (ideal[0] + w @ dw + noise[:3] * dt, ideal[1] + w @ df + noise[3:] * dt)
-    rates = jax.vmap(position_rate)(node_pos[:, 0], node_pos[:, 2], kin.v_n_mps)
-    return ideal, corrupted, pos0 + w @ rates
+
+    def quadrature(a):
+        return jnp.einsum("j,njk->nk", w, a.reshape(n, 3, 3))
+
+    ideal = (quadrature(kin.omega_s_rps), quadrature(kin.f_s_mps2))
+    corrupted = (ideal[0] + quadrature(dw) + held[:, :3] * dt, ideal[1] + quadrature(df) + held[:, 3:] * dt)
+    return ideal, corrupted, pos_end
+
+
+def _held_noise(noise, key, s0, n, dt, state):
+    """The noise held over the ``n`` samples from ``s0`` and the bias states after them (zeros
+    and ``state`` unchanged without a ``key``)."""
+    if key is None:
+        return jnp.zeros((n, 6)), state
+    state, held = noise.steps(key, s0 + jnp.arange(n), dt, state)
+    return held, state
 
 
 class ImuReadings(eqx.Module):
@@ -236,19 +265,29 @@ def imu_readings(
     return _readings(law, errors, motion, key, dt, n)
 
 
+READINGS_BLOCK = 2048
+"""IMU samples whose truth :func:`imu_readings` evaluates at once."""
+
+
 @eqx.filter_jit
 def _readings(law, errors, motion, key, dt, n):
     noise = errors.noise
     state0 = (jnp.zeros(6), jnp.zeros(6)) if key is None else noise.init(jax.random.split(key)[1])
     key = None if key is None else jax.random.split(key)[0]
 
-    def step(carry, k):
-        pos, state = carry
-        held, state = (jnp.zeros(6), state) if key is None else noise.step(key, k, dt, state)
-        ideal, corrupted, pos_end = _sample(motion, law, errors, k.astype(float) * dt, dt, pos, held)
-        return (pos_end, state), (pos_end, ideal, corrupted)
+    def block(carry, s0, size, keep):
+        # The carry holds the last sample's readings beside the position and the bias states.
+        (pos, state), _ = carry
+        held, state = _held_noise(noise, key, s0, size, dt, state)
+        ideal, corrupted, pos_end = _truth(motion, law, errors, pos, s0, size, dt, held)
+        out = (pos_end, ideal, corrupted)
+        return ((pos_end[-1], state), jax.tree.map(lambda a: a[-1], out)), out
 
-    _, (pos, ideal, corrupted) = jax.lax.scan(step, (motion.initial_position, state0), jnp.arange(n))
+    zeros = jnp.zeros(3)
+    carry0 = ((motion.initial_position, state0), (zeros, (zeros, zeros), (zeros, zeros)))
+    # Each sample is saved (its readings); the first entry, before any sample, is dropped.
+    out, _ = scan_grid(block, carry0, n, 1, lambda c: c[1], READINGS_BLOCK)
+    pos, ideal, corrupted = jax.tree.map(lambda a: a[1:], out)
     t = (jnp.arange(n, dtype=float) + 1.0) * dt
     return ImuReadings(
         t_s=t,
@@ -329,6 +368,10 @@ def _encoder_cbs(law, gimbal, t):
     return chain_dcm(law.axes, measured)
 
 
+SIMULATE_BLOCK_STEPS = 1024
+"""Mechanization steps (two IMU samples each) whose truth :func:`simulate` evaluates at once."""
+
+
 @eqx.filter_jit
 def _simulate(law, errors, motion, gimbal, key, dt, n_saves, save_every, vertical):
     vertical_mask(vertical)
@@ -345,27 +388,32 @@ def _simulate(law, errors, motion, gimbal, key, dt, n_saves, save_every, vertica
         key, key_init = jax.random.split(key)
         state0 = noise.init(key_init)
 
-    def noise_for(k, state):
-        return (jnp.zeros(6), state) if key is None else noise.step(key, k, dt, state)
+    def block(carry, k0, n, keep):
+        # Steps k0 .. k0 + n - 1, each two IMU samples: the truth of all 2n samples at once,
+        # then the mechanization step by step.
+        nav, p_true, state = carry
+        held, state = _held_noise(noise, key, 2 * k0, 2 * n, dt, state)
+        _, inc, p_end = _truth(motion, true_law, errors, p_true, 2 * k0, 2 * n, dt, held)
+        ref_vu = jax.vmap(motion.velocity_enu_mps)((k0 + 1 + jnp.arange(n)).astype(float) * big_t)[:, 2]
 
-    def step(k, carry):
-        (q, v, pos), p_true, state = carry
-        t0 = k.astype(float) * big_t
-        n1, state = noise_for(2 * k, state)
-        _, inc1, p_mid = _sample(motion, true_law, errors, t0, dt, p_true, n1)
-        n2, state = noise_for(2 * k + 1, state)
-        _, inc2, p_end = _sample(motion, true_law, errors, t0 + dt, dt, p_mid, n2)
-        nav = mechanize(
-            q, v, pos, inc1, inc2, big_t, vertical, p_end[2], motion.velocity_enu_mps(t0 + big_t)[2]
-        )
-        return nav, p_end, state
+        def step(nav, x):
+            inc1, inc2, ref_h, vu = x
+            nav = mechanize(*nav, inc1, inc2, big_t, vertical, ref_h, vu)
+            return nav, nav
+
+        pairs = jax.tree.map(lambda a: a.reshape(n, 2, 3), inc)
+        first, second = jax.tree.map(lambda a: a[:, 0], pairs), jax.tree.map(lambda a: a[:, 1], pairs)
+        p_steps = p_end[1::2]
+        nav, navs = jax.lax.scan(step, nav, (first, second, p_steps[:, 2], ref_vu))
+        idx = jnp.array(keep, dtype=int)
+        return (nav, p_end[-1], state), (*(x[idx] for x in navs), p_steps[idx])
 
     def save(carry):
         (q, v, pos), p_true, _ = carry
         return q, v, pos, p_true
 
     carry0 = ((q0, v0, p0), p0, state0)
-    (q, v, pos, p_true), _ = scan_saved(step, carry0, n_saves, save_every, save)
+    (q, v, pos, p_true), _ = scan_grid(block, carry0, n_saves, save_every, save, SIMULATE_BLOCK_STEPS)
     t = jnp.arange(n_saves + 1, dtype=float) * (save_every * big_t)
 
     def errors_at(tt, qq, vv, pp, pt):
