@@ -56,16 +56,20 @@ class NoiseModel(eqx.Module):
         on its own."""
         return self._advance(dt, state, _draws(key, k))
 
-    def steps(self, key, ks, dt, state: NoiseState) -> tuple[NoiseState, Float[Array, "n 6"]]:
-        """:meth:`step` over the consecutive samples ``ks`` ``(n,)``: the bias states after the
-        last and the noise held over each, ``(n, 6)``; the same numbers. The draws are made at
-        once (vectorized), only the bias recursion is sequential."""
+    def steps(self, key, ks, dt, state: NoiseState) -> tuple[Float[Array, "n 6"], NoiseState]:
+        """:meth:`step` over the consecutive samples ``ks`` ``(n,)``: the noise held over each,
+        ``(n, 6)``, and the bias states after the last; the same numbers. The draws are made at
+        once (vectorized), only the bias recursion is sequential. Without a ``key`` (no noise
+        realization) the noise is zero and ``state`` is returned unchanged."""
+        if key is None:
+            return jnp.zeros((ks.shape[0], 6)), state
 
         def advance(state, xi):
             held, state = self._advance(dt, state, xi)
             return state, held
 
-        return jax.lax.scan(advance, state, jax.vmap(_draws, in_axes=(None, 0))(key, ks))
+        state, held = jax.lax.scan(advance, state, jax.vmap(_draws, in_axes=(None, 0))(key, ks))
+        return held, state
 
     def _advance(self, dt, state, xi):
         gm, rw = state

@@ -101,10 +101,7 @@ def _propagate(law, errors, motion, x0, key, dt, n_saves, save_every, vertical, 
     def block(carry, k0, n, keep):
         pos, x, biases = carry
         kin, pos_after = grid_kinematics(motion, law, pos, k0, n, dt)
-        if key is None:
-            held = jnp.zeros((n, 6))
-        else:
-            biases, held = noise.steps(key, k0 + jnp.arange(n), dt, biases)
+        held, biases = noise.steps(key, k0 + jnp.arange(n), dt, biases)
         u = stages(forcing(errors, kin)) * mask[None, None, :]
         if key is not None:  # the noise sample is held over its step, end point included
             u = u + (stages(noise_input(kin, mask)) @ held[:, None, :, None])[..., 0]

@@ -216,15 +216,6 @@ def _truth(motion, law, errors, pos0, s0, n, dt, held):
     return ideal, corrupted, pos_end
 
 
-def _held_noise(noise, key, s0, n, dt, state):
-    """The noise held over the ``n`` samples from ``s0`` and the bias states after them (zeros
-    and ``state`` unchanged without a ``key``)."""
-    if key is None:
-        return jnp.zeros((n, 6)), state
-    state, held = noise.steps(key, s0 + jnp.arange(n), dt, state)
-    return held, state
-
-
 class ImuReadings(eqx.Module):
     """Truth and IMU readings at the IMU rate (``N`` samples; keep horizons short: 8 floats per
     sample and quantity).
@@ -265,8 +256,8 @@ def imu_readings(
     return _readings(law, errors, motion, key, dt, n)
 
 
-READINGS_BLOCK = 2048
-"""IMU samples whose truth :func:`imu_readings` evaluates at once."""
+TRUTH_BLOCK_SAMPLES = 2048
+"""IMU samples whose truth :func:`imu_readings` and :func:`simulate` evaluate at once."""
 
 
 @eqx.filter_jit
@@ -278,7 +269,7 @@ def _readings(law, errors, motion, key, dt, n):
     def block(carry, s0, size, keep):
         # The carry holds the last sample's readings beside the position and the bias states.
         (pos, state), _ = carry
-        held, state = _held_noise(noise, key, s0, size, dt, state)
+        held, state = noise.steps(key, s0 + jnp.arange(size), dt, state)
         ideal, corrupted, pos_end = _truth(motion, law, errors, pos, s0, size, dt, held)
         out = (pos_end, ideal, corrupted)
         return ((pos_end[-1], state), jax.tree.map(lambda a: a[-1], out)), out
@@ -286,7 +277,7 @@ def _readings(law, errors, motion, key, dt, n):
     zeros = jnp.zeros(3)
     carry0 = ((motion.initial_position, state0), (zeros, (zeros, zeros), (zeros, zeros)))
     # Each sample is saved (its readings); the first entry, before any sample, is dropped.
-    out, _ = scan_grid(block, carry0, n, 1, lambda c: c[1], READINGS_BLOCK)
+    out, _ = scan_grid(block, carry0, n, 1, lambda c: c[1], TRUTH_BLOCK_SAMPLES)
     pos, ideal, corrupted = jax.tree.map(lambda a: a[1:], out)
     t = (jnp.arange(n, dtype=float) + 1.0) * dt
     return ImuReadings(
@@ -368,10 +359,6 @@ def _encoder_cbs(law, gimbal, t):
     return chain_dcm(law.axes, measured)
 
 
-SIMULATE_BLOCK_STEPS = 1024
-"""Mechanization steps (two IMU samples each) whose truth :func:`simulate` evaluates at once."""
-
-
 @eqx.filter_jit
 def _simulate(law, errors, motion, gimbal, key, dt, n_saves, save_every, vertical):
     vertical_mask(vertical)
@@ -392,7 +379,7 @@ def _simulate(law, errors, motion, gimbal, key, dt, n_saves, save_every, vertica
         # Steps k0 .. k0 + n - 1, each two IMU samples: the truth of all 2n samples at once,
         # then the mechanization step by step.
         nav, p_true, state = carry
-        held, state = _held_noise(noise, key, 2 * k0, 2 * n, dt, state)
+        held, state = noise.steps(key, 2 * k0 + jnp.arange(2 * n), dt, state)
         _, inc, p_end = _truth(motion, true_law, errors, p_true, 2 * k0, 2 * n, dt, held)
         ref_vu = jax.vmap(motion.velocity_enu_mps)((k0 + 1 + jnp.arange(n)).astype(float) * big_t)[:, 2]
 
@@ -413,7 +400,8 @@ def _simulate(law, errors, motion, gimbal, key, dt, n_saves, save_every, vertica
         return q, v, pos, p_true
 
     carry0 = ((q0, v0, p0), p0, state0)
-    (q, v, pos, p_true), _ = scan_grid(block, carry0, n_saves, save_every, save, SIMULATE_BLOCK_STEPS)
+    steps_per_block = TRUTH_BLOCK_SAMPLES // 2  # two IMU samples a step
+    (q, v, pos, p_true), _ = scan_grid(block, carry0, n_saves, save_every, save, steps_per_block)
     t = jnp.arange(n_saves + 1, dtype=float) * (save_every * big_t)
 
     def errors_at(tt, qq, vv, pp, pt):
