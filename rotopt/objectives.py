@@ -290,6 +290,13 @@ def hull_rate_covariance(motion: AbstractMotion, window_s: float = 3600.0, dt_s:
     """``Sigma = E[omega_nb^b omega_nb^b^T]``, rad^2/s^2: the vehicle's angular rate covariance in
     body axes, the mean over its first ``window_s`` seconds (for
     :class:`CycleResponse`'s ``hull_rate_cov_rps2``; a ship's sea state, before any turn)."""
+    return np.asarray(_hull_rate_covariance(motion, round(window_s / dt_s), float(dt_s)))
+
+
+@eqx.filter_jit
+def _hull_rate_covariance(motion, n, dt_s):
+    """One compiled program (eager, the kinematics ran primitive by primitive: 6.2 s against
+    1.4 s for a ship, most of it compiling each primitive)."""
     lat, _, h = motion.initial_position
     none = NoRotation()
 
@@ -297,8 +304,8 @@ def hull_rate_covariance(motion: AbstractMotion, window_s: float = 3600.0, dt_s:
         k = kinematics(motion, none, t, lat, h)
         return k.omega_s_rps - k.C_bn.T @ (k.w_ie_n_rps + k.w_en_n_rps)  # sensor = body without gimbals
 
-    w = jax.lax.map(rate, jnp.arange(round(window_s / dt_s), dtype=float) * dt_s, batch_size=8192)
-    return np.asarray(w.T @ w) / w.shape[0]
+    w = jax.lax.map(rate, jnp.arange(n, dtype=float) * dt_s, batch_size=8192)
+    return w.T @ w / n
 
 
 def mean_abs(g, s):
