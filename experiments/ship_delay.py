@@ -73,6 +73,13 @@ def ship(**changes) -> rotopt.motion.Ship:
     return rotopt.motion.Ship(**{"lat_deg": 58.0, "speed_kn": 12.0, "turns": TURNS, **changes})
 
 
+@eqx.filter_jit
+def _mapped(rate, t, batch_size: int = 8192):
+    """``rate`` at every time of ``t``, stacked, as one compiled program: run eagerly, the
+    mapped kinematics compile and dispatch primitive by primitive (several seconds a call)."""
+    return jax.lax.map(rate, t, batch_size=batch_size)
+
+
 def _cumulative(values, dt_s):
     """Trapezoidal running integral along the first axis, starting at zero."""
     steps = 0.5 * (values[1:] + values[:-1]) * dt_s
@@ -98,10 +105,11 @@ def sea_averaged_drifts(law, lat_deg: float, sigma, duration_s: float, dt_s: flo
     ``-int C_b^n (Sigma c_i) x c_i dt`` and ``-int C_b^n c_i E|omega_i| dt``."""
     rest, s = rotopt.motion.Stationary(lat_deg=lat_deg), jnp.asarray(sigma)
     t = jnp.arange(round(duration_s / dt_s) + 1, dtype=float) * dt_s
-    g = _cumulative(jax.lax.map(lambda tt: _drift_rates(law, rest, s, tt), t, batch_size=8192), dt_s)
+    g = _cumulative(_mapped(lambda tt: _drift_rates(law, rest, s, tt), t), dt_s)
     return np.asarray(t), g[:, 0], g[:, 1]
 
 
+@eqx.filter_jit
 def day_drifts_arcsec(law, prior, sigma, n_samples: int, lat_deg: float = 58.0):
     """``(delay, asymmetry)``, ``(3, 3)`` each, arcsec: the sea-averaged drifts over a day at the
     cycle's mean rate, for the prior's 1-sigma delay and asymmetry of each gyro (traceable in the
@@ -123,7 +131,7 @@ def asymmetry_drift_exact(law, motion, duration_s: float, dt_s: float = DRIFT_DT
         return -(jnp.abs(k.omega_s_rps)[:, None] * k.C_sn.T)
 
     t = jnp.arange(round(duration_s / dt_s) + 1, dtype=float) * dt_s
-    return np.asarray(t), _cumulative(jax.lax.map(rate, t, batch_size=8192), dt_s)
+    return np.asarray(t), _cumulative(_mapped(rate, t), dt_s)
 
 
 def delay_drift_parts(law, motion, duration_s: float, dt_s: float = DRIFT_DT_S) -> dict:
@@ -149,7 +157,7 @@ def delay_drift_parts(law, motion, duration_s: float, dt_s: float = DRIFT_DT_S) 
         return jnp.stack([-p @ k.C_sn.T for p in parts])
 
     t = jnp.arange(round(duration_s / dt_s) + 1, dtype=float) * dt_s
-    g = _cumulative(jax.lax.map(rates, t, batch_size=4096), dt_s)
+    g = _cumulative(_mapped(rates, t, 4096), dt_s)
     names = ("gimbal_x_hull", "hull_x_hull", "gimbal_x_gimbal", "navigation_rate")
     return {"t_s": np.asarray(t), **{n: g[:, j] for j, n in enumerate(names)}}
 

@@ -269,11 +269,12 @@ def test_coefficient_columns_are_exact_because_the_error_model_is_linear():
     law = laws.get("2axis-calib")
     model = CalibrationModel(law, BASE, NAV, fields=kalman.CALIBRATABLE, vertical="free")
     t = float(law.dwell_midpoints_s()[3]) + 60.0 + 4.0  # 4 s into the fourth flip
-    kin = kinematics(BASE, law, jnp.asarray(t), BASE.lat_rad, BASE.h_m)
+    # compiled, not run primitive by primitive (10 s eagerly, most of it compiling each primitive)
+    kin = eqx.filter_jit(kinematics)(BASE, law, jnp.asarray(t), BASE.lat_rad, BASE.h_m)
     assert float(jnp.linalg.norm(kin.omegadot_s_rps2)) > 0.0
-    a, _ = model.block_system(kin)
+    a, _ = eqx.filter_jit(model.block_system)(kin)
     c = jax.random.normal(jax.random.key(3), (model.n_coefficients,)) * model.scale()[9:]
-    direct = sensor_forcing(imu.from_vector(ImuErrors(), model.fields, c), kin)
+    direct = eqx.filter_jit(lambda c: sensor_forcing(imu.from_vector(ImuErrors(), model.fields, c), kin))(c)
     np.testing.assert_allclose(np.asarray(a[:9, 9:] @ c), np.asarray(direct), rtol=1e-12, atol=1e-22)
 
 
@@ -290,11 +291,12 @@ def test_system_blocks_are_the_non_zero_blocks_of_the_system_navigation_first():
         law, BASE, ImuPrior(name="rrw", std=std), reference=Tandem(other), vertical="held"
     )
     t = float(law.dwell_midpoints_s()[3]) + 60.0 + 4.0  # 4 s into the fourth flip
-    kins = tuple(kinematics(BASE, lw, jnp.asarray(t), BASE.lat_rad, BASE.h_m) for lw in (law, other))
-    a, q = model.system(kins)
+    kins = tuple(eqx.filter_jit(kinematics)(BASE, lw, jnp.asarray(t), BASE.lat_rad, BASE.h_m)
+                 for lw in (law, other))  # fmt: skip
+    a, q = eqx.filter_jit(model.system)(kins)
     perm, n_nav = kalman._nav_first(model)
     a, q = np.asarray(a)[perm][:, perm], np.asarray(q)[perm][:, perm]
-    f, g, q_nav = (np.asarray(x) for x in model.system_blocks(kins))
+    f, g, q_nav = (np.asarray(x) for x in eqx.filter_jit(model.system_blocks)(kins))
     assert n_nav == 2 * len(model.nav_kept) and f.shape == (n_nav, n_nav)
     np.testing.assert_allclose(f, a[:n_nav, :n_nav], rtol=1e-14, atol=0.0)
     np.testing.assert_allclose(g, a[:n_nav, n_nav:], rtol=1e-14, atol=0.0)

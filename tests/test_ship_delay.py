@@ -109,9 +109,10 @@ def test_the_drift_anneal_keeps_the_template_and_never_loses_to_its_start():
     cr = rotopt.objectives.CycleResponse(prior, rotopt.motion.Stationary(lat_deg=58.0), duration_s=1800.0,
                                          n_samples=n, statistic="both")  # fmt: skip
     delay, asym = sd.day_drifts_arcsec(start, prior, sigma, n)
-    start_loss = float(np.sqrt(float(cr(start)) ** 2 + sd.DRIFT_WEIGHT_M_PER_ARCSEC**2
+    response = float(eqx.filter_jit(cr)(start))
+    start_loss = float(np.sqrt(response**2 + sd.DRIFT_WEIGHT_M_PER_ARCSEC**2
                                * float(jnp.sum(delay**2) + jnp.sum(asym**2))))  # fmt: skip
-    assert start_loss > float(cr(start))
+    assert start_loss > response
     assert loss <= start_loss * (1.0 + 1e-12)
 
 

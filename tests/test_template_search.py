@@ -3,6 +3,7 @@
 
 import json
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -79,7 +80,7 @@ def test_anneal_finds_the_half_turn_and_keeps_the_turns():
     np.testing.assert_allclose(np.abs(np.asarray(r.law.step_angles_rad)) / DEG, [180.0, 180.0])
     assert float(np.sum(r.law.step_angles_rad)) == pytest.approx(0.0, abs=1e-12)  # no net turn
     # the best of the whole lattice the search can reach (a, -a), by a scan with the same criterion
-    crit = _bias_only_criterion()
+    crit = eqx.filter_jit(_bias_only_criterion())  # one program for the five laws (eager: 4 s each)
     scan = {
         a: float(crit(_flips((0, 0), (a, -a), 60.0, axes=("z",)))) for a in (-180.0, -90.0, 0.0, 90.0, 180.0)
     }
