@@ -81,6 +81,13 @@ def _on_grid(law, ts):
     return jax.vmap(law.angle_jets)(ts)
 
 
+@eqx.filter_jit
+def _net_turns_rad(law):
+    """Each gimbal's angle gained over one cycle, rad (compiled: eager, a flip law's angles
+    took about 0.2 s a call)."""
+    return law.angles_rad(jnp.asarray(law.period_s, dtype=float)) - law.angles_rad(jnp.zeros(()))
+
+
 class GimbalLimits(eqx.Module):
     """Limits of a gimbal set (all static: they are the hardware's, not parameters).
 
@@ -167,13 +174,10 @@ class GimbalLimits(eqx.Module):
         checks.append(LimitCheck("accel", self.max_accel_dps2, worst_accel, "deg/s^2",
                                  worst_accel <= self.max_accel_dps2 * (1 + _TOL)))  # fmt: skip
         period = float(law.period_s)
+        nets = np.asarray(_net_turns_rad(law)) if math.isfinite(period) else theta[-1] - theta[0]
         for k, r in enumerate(ranges):
             lo, hi = float(np.min(theta[:, k])) / DEG, float(np.max(theta[:, k])) / DEG
-            if math.isfinite(period):
-                end = law.angles_rad(jnp.asarray(period))[k]
-                net = float(end - law.angles_rad(jnp.asarray(0.0))[k])
-            else:
-                net = float(theta[-1, k] - theta[0, k])
+            net = float(nets[k])
             if abs(net) > 1e-9:  # the gimbal gains angle every cycle: no finite range holds
                 lo, hi = (-math.inf, hi) if net < 0 else (lo, math.inf)
             met = r is None or (lo >= r[0] - _TOL * abs(r[0]) - 1e-9 and hi <= r[1] + _TOL * abs(r[1]) + 1e-9)
