@@ -28,6 +28,7 @@ The engines that integrate it: :mod:`rotopt.propagator` (one realization),
 :mod:`rotopt.expected_error` (a grade's expected error) and :mod:`rotopt.kalman` (the filter).
 """
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -110,9 +111,16 @@ def forcing_matrix(template: ImuErrors, fields, kin: Kinematics):
     so each field's tangents run through its own term of the sensor equations only, not through
     all of them (under ``jit`` over a grid of instants, 2.5x faster than one Jacobian in every
     coefficient at once, and several times faster than reverse mode, whose transposed layout
-    XLA fuses badly with the per-stage slicing of the engines)."""
+    XLA fuses badly with the per-stage slicing of the engines).
 
-    fields = tuple(fields)
+    Compiled as its own function (inlined by XLA where it is called), so its trace, about half
+    of a covariance program's tracing, is made once per process for each template, field set and
+    shape, and reused by every program that calls it."""
+    return _forcing_matrix(template, tuple(fields), kin)
+
+
+@eqx.filter_jit
+def _forcing_matrix(template: ImuErrors, fields: tuple, kin: Kinematics):
     at_zero = from_vector(template, fields, jnp.zeros(size(fields)))
 
     def column_block(name):
