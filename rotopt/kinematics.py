@@ -213,11 +213,8 @@ def grid_kinematics(motion, law, pos0, k0, n, dt):
     ts = t[:, None] + frac[None, :] * dt
     point_t = jnp.concatenate([ts[:, :2].reshape(-1), ts[-1:, 2]])
     if motion.fixed_base:
-        # The vehicle's part is the same at every time and the position does not move: the body
-        # kinematics once, the gimbals at every point.
-        body = body_kinematics(motion, t[0], pos0[0], pos0[2])
-        kin = jax.vmap(lambda g: sensor_kinematics(body, g))(grid_states(law, point_t))
-        return kin, jnp.broadcast_to(pos0, (n, 3))
+        # The position does not move.
+        return points_kinematics(motion, law, point_t, pos0[None]), jnp.broadcast_to(pos0, (n, 3))
     v = jax.vmap(jax.vmap(motion.velocity_enu_mps))(ts)
 
     def advance(pos, v_stages):
@@ -229,9 +226,21 @@ def grid_kinematics(motion, law, pos0, k0, n, dt):
         [jnp.stack([jnp.concatenate([pos0[None], pos_after[:-1]]), mid_pos], axis=1).reshape(-1, 3),
          pos_after[-1:]]
     )  # fmt: skip
-    body = computed_once(jax.vmap(lambda tt, p: body_kinematics(motion, tt, p[0], p[2])), point_t, point_pos)
-    kin = jax.vmap(sensor_kinematics)(body, grid_states(law, point_t))
-    return kin, pos_after
+    return points_kinematics(motion, law, point_t, point_pos), pos_after
+
+
+def points_kinematics(motion, law, t, pos) -> Kinematics:
+    """:class:`Kinematics` at the times ``t`` ``(N,)`` (s) with the true positions ``pos``
+    ``(N, 3)`` (``(lat_rad, lon_rad, h_m)``), all at once (vectorized), stacked: the gimbal states
+    by :func:`rotopt.laws.base.grid_states`, the vehicle's part with
+    :func:`rotopt.fusion.computed_once` (each sine and cosine once, not once per consumer). On a
+    fixed base the vehicle's part is the same at every time: it is evaluated once, at ``t[0]`` and
+    ``pos[0]`` (``pos`` may then be ``(1, 3)``)."""
+    if motion.fixed_base:
+        body = body_kinematics(motion, t[0], pos[0, 0], pos[0, 2])
+        return jax.vmap(lambda g: sensor_kinematics(body, g))(grid_states(law, t))
+    body = computed_once(jax.vmap(lambda tt, p: body_kinematics(motion, tt, p[0], p[2])), t, pos)
+    return jax.vmap(sensor_kinematics)(body, grid_states(law, t))
 
 
 def stages(points):

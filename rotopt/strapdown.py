@@ -34,11 +34,10 @@ from jaxtyping import Array, Float
 
 from rotopt import earth
 from rotopt.error_dynamics import position_error_enu_m
-from rotopt.fusion import computed_once
 from rotopt.imu import ImuErrors
 from rotopt.integrate import scan_grid, time_grid
-from rotopt.kinematics import body_kinematics, position_rate, sensor_kinematics
-from rotopt.laws.base import AbstractRotationLaw, MisalignedGimbals, chain_dcm, grid_states
+from rotopt.kinematics import points_kinematics, position_rate
+from rotopt.laws.base import AbstractRotationLaw, MisalignedGimbals, chain_dcm
 from rotopt.motion import AbstractMotion
 from rotopt.propagator import check_inputs
 from rotopt.rotations import (
@@ -180,25 +179,20 @@ def _truth(motion, law, errors, pos0, s0, n, dt, held):
     corrupted ``(dtheta_rad, dvel_mps)``, ``(n, 3)`` each, and the true position at the end of
     each interval, ``(n, 3)``; ``held`` ``(n, 6)`` is the noise held over each interval.
 
-    The truth at the ``3 n`` Gauss nodes is evaluated at once (vectorized): the gimbal states by
-    :func:`rotopt.laws.base.grid_states`, the vehicle's part with
-    :func:`rotopt.fusion.computed_once` (on a fixed base once; it does not change), and the time
-    derivatives of ``omega_is^s`` and ``f^s`` as the forward-mode tangent of that whole
-    evaluation along the node times (each node's truth depends on its own time only). Only the
-    true position, three numbers an interval, is advanced sequentially: each interval's node
-    positions are predicted with the velocity at its start, and the position is advanced by the
-    quadrature of the position rates at the nodes."""
+    The truth at the ``3 n`` Gauss nodes is evaluated at once
+    (:func:`rotopt.kinematics.points_kinematics`), and the time derivatives of ``omega_is^s``
+    and ``f^s`` as the forward-mode tangent of that whole evaluation along the node times (each
+    node's truth depends on its own time only). Only the true position, three numbers an
+    interval, is advanced sequentially: each interval's node positions are predicted with the
+    velocity at its start, and the position is advanced by the quadrature of the position rates
+    at the nodes."""
     frac = jnp.asarray(_GAUSS_X)
     w = jnp.asarray(_GAUSS_W) * dt
     starts = (s0 + jnp.arange(n)).astype(float) * dt
     nodes = (starts[:, None] + frac[None, :] * dt).reshape(-1)
 
     if motion.fixed_base:
-        pos_end = jnp.broadcast_to(pos0, (n, 3))
-        body = body_kinematics(motion, starts[0], pos0[0], pos0[2])
-
-        def truth(ts):
-            return jax.vmap(lambda g: sensor_kinematics(body, g))(grid_states(law, ts))
+        node_pos, pos_end = pos0[None], jnp.broadcast_to(pos0, (n, 3))
     else:
 
         def advance(pos, v):
@@ -214,9 +208,8 @@ def _truth(motion, law, errors, pos0, s0, n, dt, held):
         _, (node_pos, pos_end) = jax.lax.scan(advance, pos0, (velocity(starts), v_nodes))
         node_pos = node_pos.reshape(-1, 3)
 
-        def truth(ts):
-            one = jax.vmap(lambda tt, p: body_kinematics(motion, tt, p[0], p[2]))
-            return jax.vmap(sensor_kinematics)(computed_once(one, ts, node_pos), grid_states(law, ts))
+    def truth(ts):
+        return points_kinematics(motion, law, ts, node_pos)
 
     kin, kin_dot = jax.jvp(truth, (nodes,), (jnp.ones_like(nodes),))
     dw, df = jax.vmap(true_sensor_errors, in_axes=(None, 0, 0, 0, 0, 0, 0))(
