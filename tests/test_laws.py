@@ -692,8 +692,8 @@ def test_grid_states_under_vmap_over_laws():
 
 
 def test_computed_once_is_computed_once():
-    """The value and derivative of ``fn``, and in the compiled program one sine per branch of the
-    cond for four consumers (XLA computes it in each consumer otherwise)."""
+    """The value and derivative of ``fn``, one sine in the compiled program for four consumers
+    (XLA computes it in each consumer otherwise), and NaN from a NaN time as from ``fn``."""
 
     def consumers(s):
         return jnp.sum(s) + jnp.sum(s * 2.0) + jnp.sum(s**2) + jnp.max(s)
@@ -706,4 +706,6 @@ def test_computed_once_is_computed_once():
     want = jax.grad(lambda a: consumers(jnp.sin(a)))(a)
     np.testing.assert_allclose(np.asarray(jax.grad(once)(a)), np.asarray(want), rtol=1e-13)
     hlo = jax.jit(once).lower(a).compile().as_text()
-    assert hlo.count(" sine(") <= 2, hlo.count(" sine(")
+    assert hlo.count(" sine(") == 1, hlo.count(" sine(")
+    nan_first = jax.jit(lambda a: computed_once(jnp.sin, a))(a.at[0].set(jnp.nan))
+    assert bool(jnp.all(jnp.isnan(nan_first)))
