@@ -38,11 +38,13 @@ def rot_axis(axis: str, angle_rad):
     i = axis_index(axis)
     c, s = jnp.cos(angle_rad), jnp.sin(angle_rad)
     j, k = (i + 1) % 3, (i + 2) % 3
-    m = jnp.zeros((3, 3), dtype=jnp.result_type(angle_rad, float))
-    m = m.at[i, i].set(1.0)
-    m = m.at[j, j].set(c).at[k, k].set(c)
-    m = m.at[k, j].set(s).at[j, k].set(-s)
-    return m
+    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
+    entries = {(i, i): one, (j, j): c, (k, k): c, (k, j): s, (j, k): -s}
+    # stacked, not scattered into zeros: on the ship, whose attitude is three of these under
+    # nested forward differentiation, programs compile about 10 % faster (process CPU time,
+    # alternated 4 times in one process: covariance 4.12 -> 3.55 s, its gradient 10.6 -> 9.7 s,
+    # simulate 3.40 -> 2.98 s), to the same numbers
+    return jnp.stack([jnp.stack([entries.get((r, q), zero) for q in range(3)]) for r in range(3)])
 
 
 def exp_so3(rotvec_rad):
