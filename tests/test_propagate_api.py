@@ -469,7 +469,9 @@ def test_a_prior_without_rate_random_walk_skips_its_channel_with_the_same_number
     assert not np.any(np.asarray(prior.std.noise.rrw))  # the built-in grade has none
     args = (laws.get("2axis-8pos", dwell_s=60.0), prior.std, M, 2.0, 4, 150, "held", True)
     full, skipped = _covariance(*args, with_rrw=True), _covariance(*args, with_rrw=False)
-    np.testing.assert_array_equal(skipped.horizontal_rms_m, full.horizontal_rms_m)
+    # Two programs: the same arithmetic, but XLA may order a sum differently in each (one ulp on
+    # an AMD EPYC at optimization level 0), so equal to rounding, not bit for bit.
+    np.testing.assert_allclose(skipped.horizontal_rms_m, full.horizontal_rms_m, rtol=1e-14, atol=0.0)
     for term, series in full.term_horizontal_rms_m.items():
-        np.testing.assert_array_equal(skipped.term_horizontal_rms_m[term], series)
+        np.testing.assert_allclose(skipped.term_horizontal_rms_m[term], series, rtol=1e-14, atol=0.0)
     assert float(full.term_horizontal_rms_m["bias_instability"][-1]) > 0.0
