@@ -753,6 +753,16 @@ def _ratios(cases: dict) -> dict:
     return out
 
 
+def _cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo (Linux), else the empty string: XLA's CPU kernels
+    run differently fast on different CPUs (docs/performance.md, "session 32")."""
+    try:
+        with open("/proc/cpuinfo") as info:
+            return next((ln.split(":", 1)[1].strip() for ln in info if ln.startswith("model name")), "")
+    except OSError:
+        return ""
+
+
 def _machine(load_start) -> dict:
     import jax
 
@@ -763,7 +773,9 @@ def _machine(load_start) -> dict:
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "platform": platform.platform(),
         "processor": platform.processor() or platform.machine(),
+        "cpu_model": _cpu_model(),
         "cpu_count": os.cpu_count(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "python": platform.python_version(),
         "jax": jax.__version__,
         "device": f"{dev.platform}: {dev.device_kind}",
@@ -787,8 +799,9 @@ def markdown(result: dict) -> str:
         f"rotopt bench: {LAW}, fixed base {LAT_DEG:g}° N; long horizon {h['long_s'] / 3600:.3g} h, short "
         f"{h['short_s'] / 3600:.3g} h{' (--quick: not a measurement)' if h['quick'] else ''}; "
         f"JAX {result['machine']['jax']} on {result['machine']['device']}, "
-        f"{result['machine']['cpu_count']} CPUs, load {result['machine']['load_average_start'][0]:.1f} → "
-        f"{result['machine']['load_average_end'][0]:.1f}",
+        f"{result['machine']['cpu_count']} CPUs ({result['machine']['cpu_model'] or 'model unknown'}), load "
+        f"{result['machine']['load_average_start'][0]:.1f} → {result['machine']['load_average_end'][0]:.1f}; "
+        f"XLA_FLAGS={result['machine']['xla_flags'] or '(none)'}",
         f"float64 matmul peak ({result['matmul']['n']}²): {result['matmul']['gflops']:.1f} GFLOP/s",
         "",
         "| case | what | horizon, h | first call, s | compile, s | run (best), s | rate | unit/s | GFLOP/s "

@@ -1,11 +1,16 @@
 """rotopt: differentiable design of rotation laws for rotating strapdown INS.
 
 Importing rotopt turns on JAX float64 (``jax_enable_x64``): navigation errors over
-24 h are resolved to micro-radians and millimetres, which float32 cannot hold.
+24 h are resolved to micro-radians and millimetres, which float32 cannot hold. It also selects
+XLA's classic CPU fusion emitters where JAX has not started yet
+(:func:`rotopt.fusion.use_classic_emitters`): rotopt's kernels compile faster with them.
 """
 
 import jax
 
+from rotopt import fusion
+
+fusion.use_classic_emitters()
 jax.config.update("jax_enable_x64", True)
 
 from rotopt import (  # noqa: E402

@@ -1,4 +1,14 @@
-"""Keeping XLA from computing a value once per consumer.
+"""How XLA's CPU backend compiles rotopt's fusions: its classic emitters, and keeping it from
+computing a value once per consumer.
+
+XLA compiles each CPU fusion with its newer (MLIR) emitters unless
+``--xla_cpu_use_fusion_emitters=false`` selects its classic ones. Importing rotopt selects the
+classic ones (:func:`use_classic_emitters`). On rotopt's kernels they give the same numbers,
+compile in 40-55 % less time and run as fast (2026-12-24, AMD EPYC, each 24 h kernel compiled
+both ways in one process and called in turn, ``experiments/emitters.py``: ``covariance``
+compile 1.52 against 2.58 s, run median 1.23 against 1.24 s; ``strapdown.simulate`` 1 h at
+100 Hz 0.55 against 0.67 s), and the gradients' peak memory halves (``rotopt bench``: 526
+against 1007-1043 MB for the covariance's); docs/performance.md, "session 32".
 
 XLA's CPU backend fuses an elementwise producer into each fusion that consumes it and, where a
 value has several consumers, computes it in each of them. For cheap arithmetic that is right;
@@ -9,8 +19,24 @@ law needs 8. :func:`computed_once` returns the values of a function as buffers t
 fusions read instead of recomputing.
 """
 
+import os
+
 import jax
 import jax.numpy as jnp
+
+CLASSIC_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters=false"
+"""The ``XLA_FLAGS`` entry that :func:`use_classic_emitters` adds."""
+
+
+def use_classic_emitters() -> None:
+    """Add :data:`CLASSIC_EMITTERS_FLAG` to ``XLA_FLAGS`` unless it already names the option
+    (``XLA_FLAGS=--xla_cpu_use_fusion_emitters=true`` keeps XLA's newer emitters). JAX reads
+    ``XLA_FLAGS`` once, when it starts its CPU backend (the first computation), so this applies
+    where rotopt is imported before that; subprocesses inherit it. Other backends ignore the
+    option."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if CLASSIC_EMITTERS_FLAG.split("=")[0].lstrip("-") not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} {CLASSIC_EMITTERS_FLAG}".strip()
 
 
 def computed_once(fn, *args):

@@ -3,27 +3,26 @@ XLA compiling for speed of compiling (:data:`FAST_COMPILE_FLAGS`)."""
 
 import os
 
-FAST_COMPILE_FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=0")
-"""The tests compile with XLA's classic CPU fusion emitters instead of its newer (MLIR) ones, and
-without LLVM's optimization passes, each unless ``XLA_FLAGS`` already names the option.
-Compiling is most of the suite's time (a whole-suite run of 2026-12-23: 2134 s of backend
-compiling, 483 s of tracing and lowering, in 3153 s of tests). The classic emitters compile the
-engines' kernels 30-50 % faster (``_propagate`` 4.6 -> 2.6 s, ``_covariance`` 6.4 -> 4.5 s,
-``_simulate`` 11 -> 5.6 s, a 2axis law on a ship) to the same numbers (every printed digit).
-Optimization level 0 compiles faster again and runs 2-3 times slower, which the tests' short
-horizons do not feel (2026-12-24, process CPU time: a 3 h ``covariance`` on a ship 5.2 -> 3.7 s
-compile and run; ``test_strapdown.py`` and ``test_propagate_api.py`` 230 -> 170 s; the whole
-suite 846-981 s -> 669-716 s in one afternoon, docs/performance.md), to the same
-numbers within rounding (1e-14 relative). Users' runs keep XLA's default: on 24 h horizons its
-kernels run faster (``rotopt bench``: covariance 1.05 s against 1.45 s with the classic
-emitters, whose 2.2 s of CPU time for a 24 h covariance become 4.9 s at level 0). Set before
-JAX starts its CPU backend, which reads ``XLA_FLAGS`` once; the xdist workers and the
-subprocesses that tests start (notebook kernels, benchmark workers) inherit it."""
+FAST_COMPILE_FLAGS = ("--xla_backend_optimization_level=0",)
+"""The tests compile without LLVM's optimization passes, unless ``XLA_FLAGS`` already names the
+option, and with XLA's classic CPU fusion emitters, which importing rotopt selects for users too
+(:func:`rotopt.fusion.use_classic_emitters`). Compiling is most of the suite's time (a
+whole-suite run of 2026-12-23: 2134 s of backend compiling, 483 s of tracing and lowering, in
+3153 s of tests). Optimization level 0 compiles faster again and runs 2-3 times slower, which
+the tests' short horizons do not feel (2026-12-24, process CPU time: a 3 h ``covariance`` on a
+ship 5.2 -> 3.7 s compile and run; ``test_strapdown.py`` and ``test_propagate_api.py`` 230 ->
+170 s; the whole suite 846-981 s -> 669-716 s in one afternoon, docs/performance.md), to the
+same numbers within rounding (1e-14 relative). Users' runs keep LLVM's optimizations: on 24 h
+horizons they run the kernels faster (2.2 s of CPU time for a 24 h covariance became 4.9 s at
+level 0). Set before JAX starts its CPU backend, which reads ``XLA_FLAGS`` once; the xdist
+workers and the subprocesses that tests start (notebook kernels, benchmark workers) inherit it."""
 for _flag in FAST_COMPILE_FLAGS:
     if _flag.split("=")[0].lstrip("-") not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flag}".strip()
 
 import jax  # noqa: E402
+
+import rotopt  # noqa: E402, F401  (before JAX computes: it selects the emitters, float64)
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")

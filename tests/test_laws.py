@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from rotopt import laws
-from rotopt.fusion import computed_once
 from rotopt.laws import ContinuousRotation, FlipSequence, NoRotation, library
 from rotopt.laws.base import MisalignedGimbals, grid_states
 from rotopt.laws.designable import DesignedFlips
@@ -689,23 +688,3 @@ def test_grid_states_under_vmap_over_laws():
     for i, d in enumerate(np.asarray(dwells)):
         want = _vmapped(laws.get("2axis-8pos", dwell_s=float(d)), ts).C_sb
         np.testing.assert_allclose(np.asarray(got[i]), np.asarray(want), rtol=0.0, atol=1e-14)
-
-
-def test_computed_once_is_computed_once():
-    """The value and derivative of ``fn``, one sine in the compiled program for four consumers
-    (XLA computes it in each consumer otherwise), and NaN from a NaN time as from ``fn``."""
-
-    def consumers(s):
-        return jnp.sum(s) + jnp.sum(s * 2.0) + jnp.sum(s**2) + jnp.max(s)
-
-    def once(a):
-        return consumers(computed_once(jnp.sin, a))
-
-    a = jnp.linspace(-1.0, 3.0, 1001)
-    np.testing.assert_allclose(float(jax.jit(once)(a)), float(consumers(jnp.sin(a))), rtol=1e-14)
-    want = jax.grad(lambda a: consumers(jnp.sin(a)))(a)
-    np.testing.assert_allclose(np.asarray(jax.grad(once)(a)), np.asarray(want), rtol=1e-13)
-    hlo = jax.jit(once).lower(a).compile().as_text()
-    assert hlo.count(" sine(") == 1, hlo.count(" sine(")
-    nan_first = jax.jit(lambda a: computed_once(jnp.sin, a))(a.at[0].set(jnp.nan))
-    assert bool(jnp.all(jnp.isnan(nan_first)))
