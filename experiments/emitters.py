@@ -1,8 +1,8 @@
 """XLA's two CPU fusion emitters on rotopt's kernels, compared in one process.
 
 Importing rotopt selects XLA's classic CPU emitters (:func:`rotopt.fusion.use_classic_emitters`).
-This script compiles each kernel twice, once with each emitter (``jax.jit(...,
-compiler_options={"xla_cpu_use_fusion_emitters": ...})``, which overrides ``XLA_FLAGS`` for that
+This script lowers each kernel once and compiles it twice, once with each emitter
+(``Lowered.compile({"xla_cpu_use_fusion_emitters": ...})``, which overrides ``XLA_FLAGS`` for that
 program), and calls the two programs in turn, so that the machine's drifting speed reaches both
 alike. Kernels as in ``rotopt bench`` (``2axis-16pos``, fixed base at 58° N, navigation grade):
 ``propagate`` 24 h at 10 Hz, ``covariance`` 24 h at 1 s with every term and its gradient (total

@@ -28,15 +28,21 @@ CLASSIC_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters=false"
 """The ``XLA_FLAGS`` entry that :func:`use_classic_emitters` adds."""
 
 
-def use_classic_emitters() -> None:
-    """Add :data:`CLASSIC_EMITTERS_FLAG` to ``XLA_FLAGS`` unless it already names the option
-    (``XLA_FLAGS=--xla_cpu_use_fusion_emitters=true`` keeps XLA's newer emitters). JAX reads
-    ``XLA_FLAGS`` once, when it starts its CPU backend (the first computation), so this applies
-    where rotopt is imported before that; subprocesses inherit it. Other backends ignore the
-    option."""
+def add_xla_flag(flag: str) -> None:
+    """Append ``flag`` (``--name=value``) to ``XLA_FLAGS`` unless the variable already names the
+    option, whatever its value: the user's choice wins. JAX reads ``XLA_FLAGS`` once, when it
+    starts its backend (the first computation), so this applies where it runs before that;
+    subprocesses inherit it."""
     flags = os.environ.get("XLA_FLAGS", "")
-    if CLASSIC_EMITTERS_FLAG.split("=")[0].lstrip("-") not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} {CLASSIC_EMITTERS_FLAG}".strip()
+    if flag.split("=")[0].lstrip("-") not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} {flag}".strip()
+
+
+def use_classic_emitters() -> None:
+    """Add :data:`CLASSIC_EMITTERS_FLAG` to ``XLA_FLAGS`` (:func:`add_xla_flag`:
+    ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=true`` keeps XLA's newer emitters). Other backends
+    ignore the option."""
+    add_xla_flag(CLASSIC_EMITTERS_FLAG)
 
 
 def computed_once(fn, *args):

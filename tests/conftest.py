@@ -1,9 +1,11 @@
 """Test configuration: float64 with strict dtype and rank promotion, as in diffrax's suite, and
-XLA compiling for speed of compiling (:data:`FAST_COMPILE_FLAGS`)."""
+XLA compiling for speed of compiling (:data:`FAST_COMPILE_FLAG`)."""
 
 import os
 
-FAST_COMPILE_FLAGS = ("--xla_backend_optimization_level=0",)
+from rotopt import fusion
+
+FAST_COMPILE_FLAG = "--xla_backend_optimization_level=0"
 """The tests compile without LLVM's optimization passes, unless ``XLA_FLAGS`` already names the
 option, and with XLA's classic CPU fusion emitters, which importing rotopt selects for users too
 (:func:`rotopt.fusion.use_classic_emitters`). Compiling is most of the suite's time (a
@@ -16,13 +18,9 @@ same numbers within rounding (1e-14 relative). Users' runs keep LLVM's optimizat
 horizons they run the kernels faster (2.2 s of CPU time for a 24 h covariance became 4.9 s at
 level 0). Set before JAX starts its CPU backend, which reads ``XLA_FLAGS`` once; the xdist
 workers and the subprocesses that tests start (notebook kernels, benchmark workers) inherit it."""
-for _flag in FAST_COMPILE_FLAGS:
-    if _flag.split("=")[0].lstrip("-") not in os.environ.get("XLA_FLAGS", ""):
-        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flag}".strip()
+fusion.add_xla_flag(FAST_COMPILE_FLAG)  # importing rotopt computes nothing: JAX has not started
 
 import jax  # noqa: E402
-
-import rotopt  # noqa: E402, F401  (before JAX computes: it selects the emitters, float64)
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
