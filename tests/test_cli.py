@@ -3,11 +3,12 @@
 import json
 import math
 
+import equinox as eqx
 import jax
 import numpy as np
 import pytest
 
-from rotopt import cli, files, imu, motion
+from rotopt import cli, files, imu, laws, motion
 
 import experiment_scripts
 
@@ -100,6 +101,27 @@ def test_compare_recomputes_when_fresh_or_settings_change(tmp_path, monkeypatch,
     row = json.loads((tmp_path / "summary.json").read_text())["laws"][0]
     assert [t["term"] for t in row["top_terms"]] == ["gyro_bias_rps", "accel_bias_mps2", "white_noise"]
     assert "white noise" in (tmp_path / "summary.md").read_text()  # the human label of the term
+
+
+def test_compare_recomputes_a_library_law_whose_definition_changed(tmp_path, monkeypatch):
+    """The cache key holds the law's fingerprint: a designed law whose file changed (a new
+    release of the library) is recomputed, not read back under its unchanged name."""
+    calls = []
+    monkeypatch.setattr(cli.compare, "evaluate", _fake_evaluate(calls))
+    args = ["compare", "--hours", "0.1", "--laws", "2axis-designed-ship", "--out", str(tmp_path)]
+    ship = lambda: [c[0] for c in calls].count("2axis-designed-ship")  # noqa: E731 (none runs too)
+    assert cli.main(args) == 0
+    assert cli.main(args) == 0
+    assert ship() == 1
+    law = laws.get("2axis-designed-ship")
+    changed = eqx.tree_at(lambda m: m.dwell_s, law, law.dwell_s + 1.0)
+    assert laws.fingerprint(changed) != laws.fingerprint(law)
+    laws.save(changed, tmp_path / "changed.json")  # the fingerprint survives the law file
+    assert laws.fingerprint(laws.load(tmp_path / "changed.json")) == laws.fingerprint(changed)
+    builder, defaults, text = laws.library._LIBRARY["2axis-designed-ship"]
+    monkeypatch.setitem(laws.library._LIBRARY, "2axis-designed-ship", (lambda: changed, defaults, text))
+    assert cli.main(args) == 0
+    assert ship() == 2 and len(calls) == 3  # none's record is still good
 
 
 def _fake_evaluate(calls):

@@ -34,8 +34,9 @@ or 1-sigma datasheet values from a TOML file, ``--imu-file``) on a fixed base or
   (:func:`cycle_s`; at most 2 h; ``None`` on a run shorter than one cycle; the last 2 h for
   ``none``) (:func:`rotopt.report.heading_oscillation_arcsec`).
 * ``laws/<name>.json``: one cache record per completed law (its ``key`` says what it was
-  computed for: prior and its values, motion, grid, seed); a rerun with the same settings
-  loads it instead of recomputing. A record holds the series on the 60 s grid (``t_s``,
+  computed for: prior and its values, motion, grid, seed, and the law's parameters and
+  :func:`rotopt.laws.fingerprint`, or a law file's SHA-256); a rerun with the same settings
+  and the same law loads it instead of recomputing. A record holds the series on the 60 s grid (``t_s``,
   ``horizontal_rms_m``, ``horizontal_cov_m2``, ``horizontal_band_m`` at the quantiles
   ``horizontal_band_q``, ``sample_horizontal_error_m``), the 10 s heading series
   (``heading_t_s``, ``sample_heading_error_rad``), ``term_final_rms_m`` and ``wall_s``.
@@ -207,7 +208,10 @@ def _cached_or_computed(name, config, args, prior, base, duration_s, cache, comp
     before computing (the first law of its kind, which compiles the kernels)."""
     # Through JSON, so that it compares equal to the key read back from the cache.
     saved = args.file_laws.get(name)
-    params = laws.defaults(name) if saved is None else {"law_file_sha256": saved[1]}
+    # a library law by its parameters and its fingerprint: a designed law's file, or a builder,
+    # that changed between releases is recomputed, not read back
+    params = ({**laws.defaults(name), "law_sha256": laws.fingerprint(laws.get(name))} if saved is None
+              else {"law_file_sha256": saved[1]})  # fmt: skip
     key = json.loads(json.dumps({**config, "law": name, "law_params": params}))
     path = cache / f"{name}.json"
     record = None if args.fresh else files.read_json(path)

@@ -6,7 +6,7 @@ from rotopt.laws.designable import AbstractDesignableLaw, DesignedFlips, Fourier
 from rotopt.laws.fixed import NoRotation
 from rotopt.laws.flips import FlipSequence, compact, retrace, variants
 from rotopt.laws.gimbal_limits import GimbalLimits, LimitCheck, LimitsReport
-from rotopt.laws.io import load, save
+from rotopt.laws.io import fingerprint, load, save
 from rotopt.laws.library import defaults, describe, get, names
 from rotopt.laws.sampled import SampledLaw, sample
 
@@ -27,6 +27,7 @@ __all__ = [
     "compact",
     "defaults",
     "describe",
+    "fingerprint",
     "get",
     "load",
     "names",

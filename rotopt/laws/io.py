@@ -17,6 +17,7 @@ raw parameters stand for, for readers; :func:`load` ignores it.
 """
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -100,6 +101,13 @@ def _encode(law):
     if cls in _DERIVED:
         out["derived"] = {k: _array_json(getattr(law, k), u) for k, u in _DERIVED[cls].items()}
     return out
+
+
+def fingerprint(law: AbstractRotationLaw) -> str:
+    """SHA-256 (hex) of ``law``'s saved form: its class, structure and every parameter to the
+    bit. Two laws have the same fingerprint when :func:`save` writes them alike; a changed
+    parameter, step template or class changes it (what a cache of results keys a law by)."""
+    return hashlib.sha256(json.dumps(_encode(law), sort_keys=True).encode()).hexdigest()
 
 
 def save(law: AbstractRotationLaw, path) -> None:
