@@ -54,9 +54,11 @@ The other designs:
   (``rotopt.motion.sea_states``) of the 24 h covariance at 1 s as the criterion (a law tuned to
   one sea realization fits its phases, not the ship), then the annealed cycle started at each of
   its steps and with either gimbal's turns reversed (:func:`_variants_stage`, 64 laws judged on
-  seven sea states, the pick checked on six others); judged on the issue's ship, on every sea
-  state and on the fixed base. It ships only if the result improves on ``2axis-16pos`` by the
-  stage-2 criterion; otherwise the study goes to ``rotopt-out/design_laws/``.
+  seven sea states, the pick checked on six others), then the inner half turns made while the
+  outer gimbal is at 90/270 deg stopped halfway, where sensor x is vertical (:func:`_thirds_stage`,
+  30 pairs of dwells on the same seven, the pick checked on the six); judged on the issue's ship,
+  on every sea state and on the fixed base. It ships only if the result improves on
+  ``2axis-16pos`` by the stage-2 criterion; otherwise the study goes to ``rotopt-out/design_laws/``.
 
 Every anneal saves its state after each iteration (``rotopt-out/design_laws/NAME.anneal.json``);
 a restarted run with the same settings goes on from it and gives the same law.
@@ -192,7 +194,7 @@ DESIGNS = {
     "2axis-designed-ship": dict(
         description="rotopt design, dual axis, the ship of issue #11: 2axis-16pos annealed on the hull "
         "criterion, then on the mean over four sea states, then the best start and turn directions of its "
-        "cycle over seven",
+        "cycle over seven, then its inner half turns across stopped halfway (sensor x vertical)",
         motion="ship",
         criterion="sea_states",
         start=lambda: laws.get("2axis-16pos"),
@@ -204,6 +206,12 @@ DESIGNS = {
         dwell_choices_s=(40.0, 80.0, 120.0, 180.0, 240.0),
         ship_stage_first=dict(iterations=40, population=16, seed=0),
         variants_stage=dict(sea_seeds=(0, 1), held_out_seeds=(2, 3)),
+        thirds_stage=dict(
+            x_dwells_s=(60.0, 90.0, 120.0, 150.0, 180.0, 240.0),
+            across_scales=(0.5, 0.6, 0.67, 0.75, 1.0),
+            sea_seeds=(0, 1),
+            held_out_seeds=(2, 3),
+        ),
         compare=("2axis-designed-nav", "2axis-8pos", "2axis-5min", "2axis-16pos", "2axis-16pos-improved"),
     ),
     "2axis-designed-calib": dict(
@@ -430,6 +438,72 @@ def _variants_stage(name: str, stage: dict, law, prior, ship, duration_s: float,
     return cands[best], record
 
 
+def _across(law: laws.FlipSequence):
+    """``(across, steps)``: which dwells of a dual-axis flip law have its outer gimbal at 90/270
+    deg (a horizontal sensor axis vertical), and the inner gimbal's half turns made there."""
+    outer_deg = np.degrees(np.asarray(jax.vmap(law.angles_rad)(law.dwell_midpoints_s()))[:, 0])
+    across = np.isclose(np.mod(outer_deg, 180.0), 90.0, atol=1e-6)
+    half = np.isclose(np.abs(np.degrees(np.asarray(law.step_angles_rad))), 180.0)
+    inner = np.asarray(law.step_axes) == 1
+    return across, [int(j) for j in np.flatnonzero(across & half & inner)]
+
+
+def _thirds_stage(name: str, stage: dict, law, before_m: float, prior, ship, duration_s: float,
+                  progress: bool):  # fmt: skip
+    """Stage 4 of the ship design: sensor x vertical. The annealed cycles keep the inner gimbal
+    at 0/180 deg whenever the outer one is at 90/270 deg, so the vertical lies along sensor y or
+    z only, and the g-sensitivity's traceless part (``C G C^T g`` averages to ``tr(G)/3 g``
+    only if the vertical spends a third of the time along each sensor axis) is the largest term
+    the law leaves. Each inner half turn made while the outer gimbal is across stops halfway
+    (:func:`rotopt.laws.split_flips`), where sensor x is vertical: every flip keeps its path, so
+    its kicks and the half turn's cancelled mid-flip drift stay as they were. The new dwells'
+    length (``stage["x_dwells_s"]``) and a scale on the dwells with the outer gimbal across
+    (``stage["across_scales"]``) set the three axes' shares; each pair is judged by stage 3's
+    criterion on its seven sea states, saved as it goes (``NAME.thirds.json``), and the best
+    replaces the law only if it beats the law's ``before_m``; the six held-out seas judge the
+    pick. Returns ``(law, record)``."""
+    seas = _seas(ship, stage["sea_seeds"])
+    crit = _sea_criterion(prior, seas, duration_s)
+    across, steps = _across(law)
+    dwell = jnp.broadcast_to(law.dwell_s, (len(law.step_axes),))
+
+    def candidate(x_dwell_s, scale):
+        scaled = eqx.tree_at(lambda m: m.dwell_s, law, jnp.where(jnp.asarray(across), dwell * scale, dwell))
+        return laws.split_flips(scaled, steps, x_dwell_s)
+
+    settings = {k: list(stage[k]) for k in ("x_dwells_s", "across_scales", "sea_seeds")}
+    settings["start"] = _fingerprint(law)
+    ckpt = _checkpoint_path(name, "thirds")
+    doc = _saved(ckpt, settings)
+    done = {} if doc is None else doc["scores"]
+    scores = dict(done)
+    grid = [(dx, sc) for dx in stage["x_dwells_s"] for sc in stage["across_scales"]]
+    cands = {f"{dx:g}/{sc:g}": candidate(dx, sc) for dx, sc in grid}
+    t0 = time.perf_counter()
+    for i, dx in enumerate(stage["x_dwells_s"]):
+        todo = [f"{dx:g}/{sc:g}" for sc in stage["across_scales"] if f"{dx:g}/{sc:g}" not in scores]
+        if todo:
+            s = np.asarray(rotopt.batch.evaluate(crit, rotopt.batch.stack([cands[k] for k in todo])))
+            scores.update({k: float(x) for k, x in zip(todo, s)})
+            write_json(ckpt, {"settings": settings, "scores": scores})
+        if progress:
+            best = min(scores, key=scores.get)
+            print(f"  thirds {i + 1}/{len(stage['x_dwells_s'])} x dwells: best {scores[best]:.1f} m ({best}, "
+                  f"{time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
+    met = {k: bool(laws.GimbalLimits().check(v).met) for k, v in cands.items()}
+    best = min((k for k in cands if met[k]), key=scores.get)
+    held = _sea_criterion(prior, _seas(ship, stage["held_out_seeds"])[1:], duration_s)
+    kept = scores[best] < before_m
+    record = {"method": "rotopt.laws.split_flips of the inner half turns with the outer gimbal at 90/270 "
+                        "deg, x dwells and a scale on the dwells across, rotopt.objectives.expectation of "
+                        "Navigation(dt_s=1.0, statistic='both') over the sea states of sea_seeds",
+              **stage, "split_steps": steps, "n_seas": len(seas), "scores_m": scores,
+              "criterion_before_m": before_m, "criterion_best_m": scores[best], "picked": best, "kept": kept,
+              "held_out_picked_m": float(eqx.filter_jit(held)(cands[best])),
+              "resumed_scores": len(done), "stage_s": time.perf_counter() - t0}  # fmt: skip
+    return (cands[best] if kept else law), record
+
+
 def _ship_stage(name: str, stage: dict, law, prior, motion, duration_s: float, progress: bool):
     """Stage 1b of the ship design: ``law``'s flip angles annealed on the 90 deg lattice, dwells
     kept, on the ship criterion ``rotopt.objectives.CycleResponse.on_ship`` (the fixed-base cycle
@@ -499,6 +573,10 @@ def _anneal_design(name: str, spec: dict, iterations: int | None, progress: bool
     variants = None
     if spec.get("variants_stage"):
         law, variants = _variants_stage(name, spec["variants_stage"], law, prior, base, duration_s, progress)
+    thirds = None
+    if spec.get("thirds_stage"):
+        law, thirds = _thirds_stage(name, spec["thirds_stage"], law, variants["criterion_best_m"], prior,
+                                    base, duration_s, progress)  # fmt: skip
     refine = None
     if spec.get("dwell_scales"):
         law, refine = _refine_dwells(law, spec["dwell_scales"], prior, base, duration_s)
@@ -520,7 +598,7 @@ def _anneal_design(name: str, spec: dict, iterations: int | None, progress: bool
                    "dwell_choices_s": list(spec["dwell_choices_s"]),
                    "criterion_start_m": criterion_start, "criterion_best_m": float(r.loss),
                    "history_m": [float(x) for x in r.history],
-                   "ship_stage_first": first, "variants": variants, "refine": refine,
+                   "ship_stage_first": first, "variants": variants, "thirds": thirds, "refine": refine,
                    "criterion_law_m": criterion_law,
                    "search_s": search_s, "resumed_after": None if resume is None else resume.iteration},
         "limits_met": bool(limits.met), "limits": str(limits), "measured": measured,

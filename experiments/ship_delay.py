@@ -6,7 +6,7 @@ it is the largest law-dependent term: ``2axis-16pos`` 1316 m, the ship design of
 (:data:`FIRST_SHIP_DESIGN`, the default ``--law``) 399 m, while ``none`` gets 15.5 m. So it is a
 cost of turning the IMU while the hull rolls and pitches; half turns cancel most of it (a flip's
 rectified drift goes as ``sin 2 theta`` of its angle), as the library's ``2axis-designed-ship``
-does (227.4 m).
+does (169.3 m).
 
 The mechanism. With ``dw^s = -D omegadot^s`` (``D = diag(tau)``) the attitude error
 ``dphi/dt = -C_s^n dw^s`` integrates by parts exactly to

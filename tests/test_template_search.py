@@ -1,5 +1,5 @@
 """The discrete template search (optimize.anneal) and the flip-law transforms it works with
-(laws.retrace, laws.compact, laws.variants)."""
+(laws.retrace, laws.compact, laws.variants, laws.split_flips)."""
 
 import json
 
@@ -84,6 +84,40 @@ def test_variants_start_the_same_cycle_at_each_step_and_mirror_gimbals():
         np.testing.assert_allclose(np.asarray(jax.vmap(v.angles_rad)(ts)), expected, atol=1e-9)
     with pytest.raises(ValueError, match="law: expected a FlipSequence"):
         laws.variants(laws.get("none"))
+
+
+def test_split_flips_stop_halfway_with_sensor_x_vertical():
+    # outer to 90 deg, inner half turn there (split), outer back, inner half turn at 0 (kept)
+    law = _flips((0, 1, 0, 1), (90.0, 180.0, -90.0, -180.0), (30.0, 40.0, 50.0, 60.0))
+    # the ship design's stage 4 (experiments/design_laws.py) finds the inner half turn across
+    across, steps = experiment_scripts.load("design_laws")._across(law)
+    assert across.tolist() == [False, True, True, False] and steps == [1]
+    out = laws.split_flips(law, steps, 25.0)
+    assert out.step_axes == (0, 1, 1, 0, 1)
+    np.testing.assert_allclose(np.asarray(out.step_angles_rad) / DEG, [90.0, 90.0, 90.0, -90.0, -180.0])
+    np.testing.assert_array_equal(np.asarray(out.dwell_s), [30.0, 40.0, 25.0, 50.0, 60.0])
+    # the original's dwell positions in order, with the new one between: the original's angles
+    # halfway (in time: the raised-cosine flip is symmetric) through its flip 1
+    dwell, flips = (np.asarray(x) for x in law._durations_s())
+    ends = np.cumsum(dwell + flips)
+    mid = np.asarray(law.dwell_midpoints_s())
+    old = np.asarray(jax.vmap(law.angles_rad)(mid))
+    halfway = np.asarray(law.angles_rad(ends[1] - 0.5 * flips[1]))
+    new = np.asarray(jax.vmap(out.angles_rad)(out.dwell_midpoints_s()))
+    np.testing.assert_allclose(new, np.stack([old[0], old[1], halfway, old[2], old[3]]), atol=1e-9)
+    np.testing.assert_allclose(halfway / DEG, [90.0, 90.0], atol=1e-9)
+    # there the sensor x axis is along body z (C_s^b e_x = e_z), in no dwell of the original
+    C = np.asarray(laws.chain_dcm(law.axes, jnp.asarray(new[2])))
+    np.testing.assert_allclose(C[:, 0], [0.0, 0.0, 1.0], atol=1e-12)
+    assert np.all(np.abs([np.asarray(laws.chain_dcm(law.axes, jnp.asarray(a)))[2, 0] for a in old]) < 1e-12)
+    # the new dwell and the second half flip's extra ramps are what the period gains
+    assert float(out.period_s) > float(law.period_s) + 25.0
+    end = (np.asarray(law.angles_rad(law.period_s)), np.asarray(out.angles_rad(out.period_s)))
+    np.testing.assert_allclose(end[1], end[0], atol=1e-9)  # the same net turns
+    with pytest.raises(ValueError, match="steps: each must index"):
+        laws.split_flips(law, [4], 25.0)
+    with pytest.raises(ValueError, match="dwell_s: expected a positive"):
+        laws.split_flips(law, [1], 0.0)
 
 
 def _bias_only_criterion():

@@ -164,6 +164,44 @@ def variants(law: FlipSequence) -> list[tuple[int, tuple[int, ...], FlipSequence
     return out
 
 
+def split_flips(law: FlipSequence, steps, dwell_s: float) -> FlipSequence:
+    """``law`` with the flip of each step in ``steps`` made as two flips of half its angle, the
+    same gimbal, with a dwell of ``dwell_s`` (s) between them.
+
+    Every flip keeps its path (the same gimbal turns through the same angles, with a stop
+    halfway), every other dwell is kept, and the new dwells sit at the halfway orientations:
+    a 180 deg flip of the inner gimbal while the outer one is at 90/270 deg stops with the
+    sensor x axis along the body z axis, where no position of the 90 deg lattice reached from
+    that template puts it. The period grows by each new dwell and by the second flip's ramps.
+    Concrete (not traceable): the template changes."""
+    if not isinstance(law, FlipSequence):
+        raise ValueError(f"law: expected a FlipSequence, got {type(law).__name__}")
+    n = len(law.step_axes)
+    steps = sorted({int(j) for j in steps})
+    if any(not 0 <= j < n for j in steps):
+        raise ValueError(f"steps: each must index a step of the law's {n}, got {steps}")
+    if not np.isfinite(dwell_s) or dwell_s <= 0.0:
+        raise ValueError(f"dwell_s: expected a positive dwell in seconds, got {dwell_s!r}")
+    if np.ndim(law.flip_rate_rps) or np.ndim(law.ramp_s):
+        raise ValueError("law: split_flips needs one flip rate and one ramp for every step")
+    angles = np.asarray(law.step_angles_rad, dtype=float)
+    dwell = np.broadcast_to(np.asarray(law.dwell_s, dtype=float), (n,))
+    axes, new_angles, new_dwell = [], [], []
+    for j in range(n):
+        halves = 2 if j in steps else 1
+        axes += [law.step_axes[j]] * halves
+        new_angles += [angles[j] / halves] * halves
+        new_dwell += [dwell[j]] + [float(dwell_s)] * (halves - 1)
+    return FlipSequence(
+        axes=law.axes,
+        step_axes=tuple(axes),
+        step_angles_rad=jnp.asarray(new_angles),
+        dwell_s=jnp.asarray(new_dwell),
+        flip_rate_rps=law.flip_rate_rps,
+        ramp_s=law.ramp_s,
+    )
+
+
 def compact(law: FlipSequence, *, atol_rad: float = 1e-12) -> FlipSequence:
     """``law`` without its idle steps (zero flip angle): each one's dwell and ramp time (an idle
     step still takes ``ramp_s``) join the dwell of the next turning step, cyclically, so every
