@@ -390,6 +390,29 @@ def _sea_criterion(prior, seas, duration_s: float):
                                          statistic="both") for sea in seas])  # fmt: skip
 
 
+def _scored(crit, cands: dict, groups: list, ckpt: Path, settings: dict, label: str, progress: bool):
+    """Candidate laws ``cands`` (key -> law) scored by ``crit``, one batched call per group of
+    keys (laws of one step template), the scores saved at ``ckpt`` after each group and read
+    back by a restarted run with the same ``settings``. Returns ``(scores, how many were read
+    back, the best key among the laws that meet the gimbal limits)``."""
+    doc = _saved(ckpt, settings)
+    scores = {} if doc is None else dict(doc["scores"])
+    done = len(scores)
+    t0 = time.perf_counter()
+    for i, keys in enumerate(groups):
+        todo = [k for k in keys if k not in scores]
+        if todo:
+            s = np.asarray(rotopt.batch.evaluate(crit, rotopt.batch.stack([cands[k] for k in todo])))
+            scores.update({k: float(x) for k, x in zip(todo, s)})
+            write_json(ckpt, {"settings": settings, "scores": scores})
+        if progress:
+            best = min(scores, key=scores.get)
+            print(f"  {label} {i + 1}/{len(groups)}: best {scores[best]:.1f} m ({best}, "
+                  f"{time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
+    met = {k: bool(laws.GimbalLimits().check(v).met) for k, v in cands.items()}
+    return scores, done, min((k for k in cands if met[k]), key=scores.get)
+
+
 def _variants_stage(name: str, stage: dict, law, prior, ship, duration_s: float, progress: bool):
     """Stage 3 of the ship design: the annealed cycle started at each of its steps and with each
     gimbal's turns reversed (:func:`rotopt.laws.variants`, 64 laws for 16 steps on two gimbals),
@@ -405,26 +428,12 @@ def _variants_stage(name: str, stage: dict, law, prior, ship, duration_s: float,
     crit = _sea_criterion(prior, seas, duration_s)
     cands = {f"{k}:{''.join(map(str, m))}": v for k, m, v in laws.variants(law)}
     settings = {"sea_seeds": list(stage["sea_seeds"]), "start": _fingerprint(law)}
-    ckpt = _checkpoint_path(name, "variants")
-    doc = _saved(ckpt, settings)
-    done = {} if doc is None else doc["scores"]
-    scores = dict(done)
     t0 = time.perf_counter()
     templates = {}
     for key, v in cands.items():
         templates.setdefault(v.step_axes, []).append(key)
-    for i, keys in enumerate(templates.values()):
-        todo = [k for k in keys if k not in scores]
-        if todo:
-            s = np.asarray(rotopt.batch.evaluate(crit, rotopt.batch.stack([cands[k] for k in todo])))
-            scores.update({k: float(x) for k, x in zip(todo, s)})
-            write_json(ckpt, {"settings": settings, "scores": scores})
-        if progress:
-            best = min(scores, key=scores.get)
-            print(f"  variants {i + 1}/{len(templates)} templates: best {scores[best]:.1f} m ({best}, "
-                  f"{time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
-    met = {k: bool(laws.GimbalLimits().check(v).met) for k, v in cands.items()}
-    best = min((k for k in cands if met[k]), key=scores.get)
+    scores, done, best = _scored(crit, cands, list(templates.values()), _checkpoint_path(name, "variants"),
+                                 settings, "variants, templates", progress)  # fmt: skip
     held = _sea_criterion(prior, _seas(ship, stage["held_out_seeds"])[1:], duration_s)
     held_m = {who: float(eqx.filter_jit(held)(cands[who])) for who in dict.fromkeys(("0:", best))}
     shift, mirrored = best.split(":")
@@ -434,7 +443,7 @@ def _variants_stage(name: str, stage: dict, law, prior, ship, duration_s: float,
               "criterion_best_m": scores[best],
               "picked": {"shift": int(shift), "mirrored_gimbals": [law.axes[int(c)] for c in mirrored]},
               "held_out_m": {"annealed": held_m["0:"], "picked": held_m[best]},
-              "resumed_scores": len(done), "stage_s": time.perf_counter() - t0}  # fmt: skip
+              "resumed_scores": done, "stage_s": time.perf_counter() - t0}  # fmt: skip
     return cands[best], record
 
 
@@ -473,25 +482,11 @@ def _thirds_stage(name: str, stage: dict, law, before_m: float, prior, ship, dur
 
     settings = {k: list(stage[k]) for k in ("x_dwells_s", "across_scales", "sea_seeds")}
     settings["start"] = _fingerprint(law)
-    ckpt = _checkpoint_path(name, "thirds")
-    doc = _saved(ckpt, settings)
-    done = {} if doc is None else doc["scores"]
-    scores = dict(done)
-    grid = [(dx, sc) for dx in stage["x_dwells_s"] for sc in stage["across_scales"]]
-    cands = {f"{dx:g}/{sc:g}": candidate(dx, sc) for dx, sc in grid}
+    groups = [[f"{dx:g}/{sc:g}" for sc in stage["across_scales"]] for dx in stage["x_dwells_s"]]
+    cands = {k: candidate(*map(float, k.split("/"))) for keys in groups for k in keys}
     t0 = time.perf_counter()
-    for i, dx in enumerate(stage["x_dwells_s"]):
-        todo = [f"{dx:g}/{sc:g}" for sc in stage["across_scales"] if f"{dx:g}/{sc:g}" not in scores]
-        if todo:
-            s = np.asarray(rotopt.batch.evaluate(crit, rotopt.batch.stack([cands[k] for k in todo])))
-            scores.update({k: float(x) for k, x in zip(todo, s)})
-            write_json(ckpt, {"settings": settings, "scores": scores})
-        if progress:
-            best = min(scores, key=scores.get)
-            print(f"  thirds {i + 1}/{len(stage['x_dwells_s'])} x dwells: best {scores[best]:.1f} m ({best}, "
-                  f"{time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
-    met = {k: bool(laws.GimbalLimits().check(v).met) for k, v in cands.items()}
-    best = min((k for k in cands if met[k]), key=scores.get)
+    scores, done, best = _scored(crit, cands, groups, _checkpoint_path(name, "thirds"), settings,
+                                 "thirds, stop lengths", progress)  # fmt: skip
     held = _sea_criterion(prior, _seas(ship, stage["held_out_seeds"])[1:], duration_s)
     kept = scores[best] < before_m
     record = {"method": "rotopt.laws.split_flips of the inner half turns with the outer gimbal at 90/270 "
@@ -500,7 +495,7 @@ def _thirds_stage(name: str, stage: dict, law, before_m: float, prior, ship, dur
               **stage, "split_steps": steps, "n_seas": len(seas), "scores_m": scores,
               "criterion_before_m": before_m, "criterion_best_m": scores[best], "picked": best, "kept": kept,
               "held_out_picked_m": float(eqx.filter_jit(held)(cands[best])),
-              "resumed_scores": len(done), "stage_s": time.perf_counter() - t0}  # fmt: skip
+              "resumed_scores": done, "stage_s": time.perf_counter() - t0}  # fmt: skip
     return (cands[best] if kept else law), record
 
 
