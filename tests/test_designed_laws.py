@@ -108,10 +108,10 @@ def test_single_axis_design_takes_two_thirds_of_1axis_4pos_excess():
 @pytest.mark.slow
 def test_ship_design_beats_the_fixed_base_design_on_the_ship():
     """24 h at 1 s, every term, on issue #11's ship over its own floor: 2axis-designed-ship's
-    final excess is below 2axis-designed-nav's (the fixed-base design) and 2axis-8pos's (the
-    best library law on this ship); it was annealed from 2axis-16pos on the ship criterion and
-    on the mean over four sea states, and its start and stops picked on seven, not on this
-    covariance's sea realization alone."""
+    final excess is below 2axis-designed-nav's (the fixed-base design) and at most a third of
+    2axis-8pos's (the best library law on this ship: issue #11's target); it was annealed from
+    2axis-16pos on the ship criterion and on the mean over four sea states, and its start and
+    stops picked on seven, not on this covariance's sea realization alone."""
     ship = rotopt.motion.Ship(lat_deg=58.0, speed_kn=12.0, turns=((21600.0, 60.0), (50400.0, -90.0)))
     floor = rotopt.invariant_floor(PRIOR, ship, gimbal_axes=("x", "z"), duration_s=86400.0, dt_s=1.0,
                                    save_dt_s=600.0).horizontal_rms_m  # fmt: skip
@@ -121,3 +121,4 @@ def test_ship_design_beats_the_fixed_base_design_on_the_ship():
         r = rotopt.covariance(law, PRIOR, ship, duration_s=86400.0, dt_s=1.0, save_dt_s=600.0, terms=False)
         excess[name] = float(rotopt.excess_m(float(r.horizontal_rms_m[-1]), float(floor[-1])))
     assert excess["2axis-designed-ship"] < excess["2axis-designed-nav"] < excess["2axis-8pos"], excess
+    assert excess["2axis-designed-ship"] <= excess["2axis-8pos"] / 3.0, excess
