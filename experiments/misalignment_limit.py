@@ -39,7 +39,7 @@ one cycle, propagated as an initial attitude error (:func:`cycle_mean_equivalent
 out the periodic remainder, which the Schuler loop passes more of the longer the cycle is, so it
 is an estimate of the term, closer for short cycles.
 
-Run: ``python experiments/misalignment_limit.py [--hours 24] [--laws a,b] [--out DIR]``; writes
+Run: ``python experiments/misalignment_limit.py [--hours 24] [--laws a,b,FILE.json] [--out DIR]``; writes
 ``misalignment_limit.json`` and prints a table.
 """
 
@@ -202,7 +202,7 @@ def run(names=LAWS, *, hours: float = 24.0, lat_deg: float = 58.0) -> dict:
     equivalent = attitude_equivalent(prior, motion, duration_s=duration_s)
     rows = []
     for name in names:
-        named = laws.get(name)
+        named = laws.named_or_file(name)
         law = laws.sample(named, duration_s=duration_s, dt_s=1.0) if named.axes else named
         row = {"law": name, **split(law, prior, motion, duration_s=duration_s),
                **excess(law, prior, motion, floor_final, duration_s=duration_s)}
@@ -247,12 +247,13 @@ def format_table(record: dict) -> str:
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--hours", type=float, default=24.0, help="horizon, h (default 24)")
-    p.add_argument("--laws", default=",".join(LAWS), help="comma-separated library law names")
+    p.add_argument("--laws", default=",".join(LAWS),
+                   help="comma-separated library law names or law files (.json)")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("rotopt-out") / "misalignment_limit",
                    help="output folder")  # fmt: skip
     args = p.parse_args(argv)
     names = [n for n in args.laws.split(",") if n]
-    unknown = [n for n in names if n not in laws.names()]
+    unknown = laws.unknown_laws(names)
     why = f"--laws: unknown {unknown}" if unknown else None
     try:
         time_grid(args.hours * 3600.0, 1.0, SAVE_DT_S)  # the engines' own check of the horizon

@@ -229,7 +229,8 @@ def anneal_on_the_sea(kind: str, start_name: str, prior, sigma, *, iterations: i
     from rotopt import optimize as opt
 
     sigma = jnp.asarray(sigma)
-    rest, start, duration_s = rotopt.motion.Stationary(lat_deg=58.0), law_of(start_name), hours * 3600.0
+    rest, duration_s = rotopt.motion.Stationary(lat_deg=58.0), hours * 3600.0
+    start = laws.named_or_file(start_name)
     n = ob.samples_for(start)
     hull = sigma if kind == "criterion" else None
     cr = ob.CycleResponse(prior, rest, duration_s=duration_s, n_samples=n, statistic="both",
@@ -277,11 +278,6 @@ library on 2026-12-24): 90 deg flips whose mid-flip drift does not cancel, the l
 numbers in docs/design.md are about."""
 
 
-def law_of(name: str):
-    """A library law by name, or a law file (``rotopt.laws.save``) by its path ending in ``.json``."""
-    return laws.load(name) if str(name).endswith(".json") else laws.get(name)
-
-
 def run(name: str, rates_dps, dwell_scales, hours: float = 24.0, attribution: bool = True,
         check_laws=CHECK_LAWS, anneals=(), anneal_iterations: int = 60,
         out: Path | None = None) -> dict:  # fmt: skip
@@ -289,7 +285,7 @@ def run(name: str, rates_dps, dwell_scales, hours: float = 24.0, attribution: bo
     motions = {"ship": ship(), "fixed": rotopt.motion.Stationary(lat_deg=58.0)}
     sigma = ob.hull_rate_covariance(motions["ship"])
     tau_s = float(np.asarray(prior.std.gyro_delay_s)[0])
-    start = law_of(name)
+    start = laws.named_or_file(name)
     if not isinstance(start, laws.FlipSequence):
         raise ValueError(f"--law: expected a flip law, got {name!r} ({type(start).__name__})")
     floors = {k: final_floor_m(prior, m, start.axes, duration_s) for k, m in motions.items()}
@@ -401,8 +397,7 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     rates, scales = _numbers(args.rates_dps, "--rates-dps"), _numbers(args.dwell_scales, "--dwell-scales")
     check = [n.strip() for n in args.check_laws.split(",") if n.strip()]
-    law_file = args.law.endswith(".json") and Path(args.law).is_file()  # what law_of loads as a file
-    unknown = [n for n in ([] if law_file else [args.law]) + check if n not in laws.names()]
+    unknown = laws.unknown_laws([args.law, *check])
     why = f"--law/--check-laws: unknown {unknown[0]!r}" if unknown else None
     try:
         time_grid(args.hours * 3600.0, 1.0, SAVE_DT_S)  # the engines' own check of the horizon

@@ -94,6 +94,17 @@ def test_the_experiment_writes_its_record(tmp_path, capsys):
     assert "| 2axis-5min |" in capsys.readouterr().out
 
 
+def test_a_law_file_is_judged_like_its_library_law(tmp_path, capsys):
+    laws.save(laws.get("2axis-5min"), tmp_path / "five.json")
+    ml.main(["--hours", "0.5", "--laws", f"2axis-5min,{tmp_path / 'five.json'}", "--out", str(tmp_path)])
+    named, saved = json.loads((tmp_path / "misalignment_limit.json").read_text())["laws"]
+    assert saved["law"] == str(tmp_path / "five.json")
+    assert saved["gyro_axis_final_m"] == named["gyro_axis_final_m"] > 0.0
+    with pytest.raises(SystemExit) as e:  # a .json path that is not there is not a law
+        ml.main(["--laws", str(tmp_path / "missing.json")])
+    assert e.value.code == 2 and "missing.json" in capsys.readouterr().err
+
+
 def test_bad_arguments_exit_2(capsys):
     with pytest.raises(SystemExit) as e:
         ml.main(["--laws", "no-such-law"])

@@ -17,7 +17,7 @@ from rotopt.units import DEG
 import experiment_scripts
 
 sd = experiment_scripts.load("ship_delay")
-FIRST = sd.law_of(str(sd.FIRST_SHIP_DESIGN))  # the ship design of 2026-12-23: 90 deg flips, a large delay
+FIRST = laws.load(sd.FIRST_SHIP_DESIGN)  # the ship design of 2026-12-23: 90 deg flips, a large delay
 
 
 @pytest.mark.slow

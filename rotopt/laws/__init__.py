@@ -7,7 +7,7 @@ from rotopt.laws.fixed import NoRotation
 from rotopt.laws.flips import FlipSequence, compact, retrace, split_flips, variants
 from rotopt.laws.gimbal_limits import GimbalLimits, LimitCheck, LimitsReport
 from rotopt.laws.io import fingerprint, load, save
-from rotopt.laws.library import defaults, describe, get, names
+from rotopt.laws.library import defaults, describe, get, named_or_file, names, unknown_laws
 from rotopt.laws.sampled import SampledLaw, sample
 
 __all__ = [
@@ -30,6 +30,7 @@ __all__ = [
     "fingerprint",
     "get",
     "load",
+    "named_or_file",
     "names",
     "partition",
     "retrace",
@@ -39,5 +40,6 @@ __all__ = [
     "save",
     "timing_s",
     "trainable",
+    "unknown_laws",
     "variants",
 ]

@@ -266,3 +266,16 @@ def get(name: str, **params) -> AbstractRotationLaw:
         if not all(math.isfinite(r) and r != 0.0 for r in rates):
             raise ValueError(f"rate_dps: must be finite and non-zero, deg/s, got {p['rate_dps']!r}")
     return builder(**p)
+
+
+def named_or_file(text: str) -> AbstractRotationLaw:
+    """A library law by name (:func:`get`, default parameters), or the law saved in a file
+    (:func:`rotopt.laws.load`) by a path ending in ``.json``: what the experiment scripts'
+    ``--law``/``--laws`` options take."""
+    return load(text) if str(text).endswith(".json") else get(text)
+
+
+def unknown_laws(texts) -> list[str]:
+    """Those of ``texts`` that :func:`named_or_file` cannot take: neither a library law's name
+    nor an existing ``.json`` file (for a script's one-line error before it starts)."""
+    return [t for t in texts if t not in _LIBRARY and not (str(t).endswith(".json") and Path(t).is_file())]
