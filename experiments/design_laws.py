@@ -358,12 +358,6 @@ def resume_from(ckpt: Path, settings: dict, iterations: int, progress: bool = Tr
     return state
 
 
-def _fingerprint(law: laws.FlipSequence) -> dict:
-    """A flip law's template and parameters, as JSON values (to match a checkpoint to its start)."""
-    return {"class": type(law).__name__, "axes": list(law.axes), "step_axes": list(law.step_axes),
-            "leaves": [np.asarray(x).tolist() for x in jax.tree.leaves(law)]}  # fmt: skip
-
-
 def _refine_dwells(law, scales, prior, base, duration_s):
     """Stage 2b: the annealed law with all its dwells scaled by each of ``scales``, judged by the
     covariance at 1 s (``statistic="both"``, all in one batched call); the best that meets the
@@ -427,7 +421,7 @@ def _variants_stage(name: str, stage: dict, law, prior, ship, duration_s: float,
     seas = _seas(ship, stage["sea_seeds"])
     crit = _sea_criterion(prior, seas, duration_s)
     cands = {f"{k}:{''.join(map(str, m))}": v for k, m, v in laws.variants(law)}
-    settings = {"sea_seeds": list(stage["sea_seeds"]), "start": _fingerprint(law)}
+    settings = {"sea_seeds": list(stage["sea_seeds"]), "start": laws.fingerprint(law)}
     t0 = time.perf_counter()
     templates = {}
     for key, v in cands.items():
@@ -481,7 +475,7 @@ def _thirds_stage(name: str, stage: dict, law, before_m: float, prior, ship, dur
         return laws.split_flips(scaled, steps, x_dwell_s)
 
     settings = {k: list(stage[k]) for k in ("x_dwells_s", "across_scales", "sea_seeds")}
-    settings["start"] = _fingerprint(law)
+    settings["start"] = laws.fingerprint(law)
     groups = [[f"{dx:g}/{sc:g}" for sc in stage["across_scales"]] for dx in stage["x_dwells_s"]]
     cands = {k: candidate(*map(float, k.split("/"))) for keys in groups for k in keys}
     t0 = time.perf_counter()
@@ -509,7 +503,7 @@ def _ship_stage(name: str, stage: dict, law, prior, motion, duration_s: float, p
     crit = ob.CycleResponse.on_ship(prior, motion, duration_s=duration_s, n_samples=n, statistic="both")
     method = (f"rotopt.optimize.anneal, angles only, rotopt.objectives.CycleResponse.on_ship(ship, "
               f"statistic='both', n_samples={n})")  # fmt: skip
-    settings = {"method": method, **stage, "start": _fingerprint(law)}
+    settings = {"method": method, **stage, "start": laws.fingerprint(law)}
     ckpt = _checkpoint_path(f"{name}.ship")
     resume = resume_from(ckpt, settings, stage["iterations"], progress)
     t0 = time.perf_counter()
@@ -549,7 +543,7 @@ def _anneal_design(name: str, spec: dict, iterations: int | None, progress: bool
                                           duration_s, progress)  # fmt: skip
     settings = {"method": method, "population": spec["population"], "seed": spec["seed"],
                 "dwell_choices_s": list(spec["dwell_choices_s"]),
-                "start": _fingerprint(anneal_start)}  # fmt: skip
+                "start": laws.fingerprint(anneal_start)}  # fmt: skip
     ckpt = _checkpoint_path(name)
     resume = resume_from(ckpt, settings, iterations, progress)
 

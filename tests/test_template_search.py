@@ -176,7 +176,7 @@ def test_a_design_resumes_only_a_checkpoint_of_its_settings_and_no_longer_than_a
     dl = experiment_scripts.load("design_laws")
     law = _flips((0, 0, 0, 0), (90.0, -90.0, 90.0, -90.0), 60.0, axes=("z",))
     kw = dict(population=4, seed=11, dwell_choices_s=(30.0, 60.0, 90.0))
-    settings, ckpt = {"seed": 11, "start": dl._fingerprint(law)}, tmp_path / "x.anneal.json"
+    settings, ckpt = {"seed": 11, "start": laws.fingerprint(law)}, tmp_path / "x.anneal.json"
 
     def save(state):
         dl.write_json(ckpt, {"settings": settings, "state": state.to_json()})
