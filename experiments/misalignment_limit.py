@@ -39,6 +39,29 @@ one cycle, propagated as an initial attitude error (:func:`cycle_mean_equivalent
 out the periodic remainder, which the Schuler loop passes more of the longer the cycle is, so it
 is an estimate of the term, closer for short cycles.
 
+Along the outer gimbal's axis the whole error has an exact integral, and that bounds the cycle
+mean of the symmetric part too. A turn about a sensor axis ``a`` (the inner gimbal's ``z``
+always; the outer gimbal's body ``x`` when the inner gimbal stands on the 90 deg lattice, where
+body ``x`` is sensor ``+-x`` or ``+-y``) misreads the rate by ``theta' M a``, and ``a . M a = 0``
+for axis angles, so with ``C = C_a R_a(theta)`` it gains ``C_a int R_a dtheta M a =
+-(C_after - C_before) (a x M a)`` (Rodrigues). The outer gimbal turns about body ``x``, so it
+changes no body-``x`` component of anything, and the errors of its turns,
+``-(C_after - C_before)(a x M a)``, have none either. Every change of the row ``C_x`` of ``C`` (the
+sensor axes' body-``x`` components) is the inner gimbal's, so on every such path
+
+    psi_x(t) = -(C_x(t) - C_x(0)) (e_z x M e_z),     cycle mean (C_x(0) - mean C_x) (e_z x M e_z),
+
+and for a law whose mean ``C`` is zero the cycle mean's body-``x`` tilt (East on a fixed base
+at heading 0) is ``C_x(0) (e_z x M e_z)``: set by the start, whatever the law does afterwards
+(``C_x(0)`` is perpendicular to sensor ``z``, which never has a body-``x`` component). Its
+variance is ``s^2``, half of it the skew part's and half the symmetric part's. The symmetric
+part's cycle mean therefore costs at least what an East tilt of sigma ``s / sqrt(2)`` costs with
+the other two components chosen to do the least harm (:func:`outer_axis_floor`): over the
+horizon ``x_E^2 / (W^-1)_EE`` with ``W`` the horizon's mean response ``H^T H`` to initial
+attitude errors, a strict bound for the cycle mean; at the last time the response has rank 2,
+so the bound there holds for a cycle-mean azimuth within a stated number of sigmas.
+``2axis-16pos-improved`` attains it (its cycle-mean East tilt is all there is).
+
 Run: ``python experiments/misalignment_limit.py [--hours 24] [--laws a,b,FILE.json] [--out DIR]``; writes
 ``misalignment_limit.json`` and prints a table.
 """
@@ -56,7 +79,7 @@ from rotopt import laws
 from rotopt.files import write_json
 from rotopt.imu import ImuErrors, gyro_matrix
 from rotopt.integrate import time_grid
-from rotopt.laws.base import chain_kinematics
+from rotopt.laws.base import chain_dcm, chain_kinematics
 from rotopt.motion import Stationary
 from rotopt.units import ARCSEC
 
@@ -182,6 +205,69 @@ def cycle_mean_equivalent(law, prior, motion, *, duration_s: float, dt_s: float 
     return out
 
 
+def attitude_response(motion, *, duration_s: float, dt_s: float = 1.0) -> np.ndarray:
+    """``(N, 2, 3)``: East and North position error, m, at the saved times per rad of initial
+    attitude error about East, North and Up (no rotation, no sensor error)."""
+    runs = []
+    for k in range(3):
+        x0 = np.zeros(9)
+        x0[k] = 1.0
+        r = rotopt.propagate(laws.get("none"), ImuErrors(), motion, duration_s=duration_s, dt_s=dt_s,
+                             save_dt_s=SAVE_DT_S, initial_error=jnp.asarray(x0))  # fmt: skip
+        runs.append(np.asarray(r.position_error_m)[:, :2])
+    return np.stack(runs, axis=-1)
+
+
+def outer_axis_tilt(law, *, samples: int = 16384) -> np.ndarray:
+    """``(6,)``: the body-``x`` row of :func:`cycle_mean_tilt` by the closed form of the module
+    docstring, ``(C_x(0) - mean C_x) (e_z x M e_z)`` per angle of :func:`part_bases`'s order
+    (the six unit angles), from the law's start and its mean orientation alone. Holds for the
+    chain ``("x", "z")`` when the outer gimbal turns only with the inner one on the 90 deg lattice."""
+    if tuple(law.axes) != ("x", "z"):
+        raise ValueError(f"law: the closed form is for the gimbal chain ('x', 'z'), got {law.axes!r}")
+    period = float(law.period_s)
+    t = (jnp.arange(samples, dtype=float) + 0.5) * (period / samples)
+    c = np.asarray(jax.vmap(lambda s: chain_dcm(law.axes, law.angles_rad(s)))(t))
+    row = np.asarray(chain_dcm(law.axes, law.angles_rad(0.0)))[0] - c[:, 0, :].mean(axis=0)
+    z = np.array([0.0, 0.0, 1.0])
+    return np.array([row @ np.cross(z, np.asarray(gyro_matrix(ImuErrors(gyro_axis_rad=jnp.asarray(e)))) @ z)
+                     for e in np.eye(6)])  # fmt: skip
+
+
+def outer_axis_floor(prior, motion, *, duration_s: float, dt_s: float = 1.0,
+                     azimuth_sigmas: float = 4.0) -> dict:  # fmt: skip
+    """The least expected error, m, that the symmetric part's cycle mean can cost a law of the
+    chain ``("x", "z")`` on a fixed base at heading 0 whose mean orientation is zero and whose
+    outer turns are made with the inner gimbal on the 90 deg lattice (module docstring): an East
+    tilt of sigma ``s / sqrt(2)`` (the six angles' sigma ``s``), the North tilt and the azimuth
+    chosen to do the least harm.
+
+    ``rms_m``: over the horizon, any North tilt and azimuth, ``s / sqrt(2 (W^-1)_EE)`` with ``W``
+    the horizon's mean of ``H^T H`` (:func:`attitude_response`). ``final_m``: at the last time,
+    any North tilt, no azimuth; ``final_azimuth_m``: the same with a cycle-mean azimuth of up to
+    ``azimuth_sigmas`` times ``s`` (at one time ``H`` has rank 2, so an unbounded azimuth could
+    cancel the East tilt's error there). ``with_skew``: each in quadrature with the skew part's
+    cycle mean, the initial attitude error ``u`` (:func:`attitude_equivalent`)."""
+    sigma = _sigma(prior)
+    x_e = sigma / np.sqrt(2.0)
+    h = attitude_response(motion, duration_s=duration_s, dt_s=dt_s)
+    w_mean = np.mean(np.einsum("nai,naj->nij", h, h), axis=0)
+    rms = x_e / np.sqrt(np.linalg.inv(w_mean)[0, 0])
+    he, hn, hu = (h[-1][:, k] for k in range(3))
+    perp = np.eye(2) - np.outer(hn, hn) / (hn @ hn)  # the North tilt takes out its own direction
+    pe, pu = perp @ he * x_e, perp @ hu
+    final = float(np.linalg.norm(pe))
+    bound = azimuth_sigmas * sigma
+    x_u = float(np.clip(-(pu @ pe) / (pu @ pu), -bound, bound))
+    final_az = float(np.linalg.norm(pe + pu * x_u))
+    skew = attitude_equivalent(prior, motion, duration_s=duration_s, dt_s=dt_s)
+    with_skew = {"rms_m": float(np.hypot(rms, skew["rms_m"])),
+                 "final_m": float(np.hypot(final, skew["final_m"])),
+                 "final_azimuth_m": float(np.hypot(final_az, skew["final_m"]))}  # fmt: skip
+    return {"rms_m": float(rms), "final_m": final, "final_azimuth_m": final_az,
+            "azimuth_sigmas": azimuth_sigmas, "with_skew": with_skew}  # fmt: skip
+
+
 def excess(law, prior, motion, floor_final_m: float, *, duration_s: float) -> dict:
     """The law's final expected error (every term, 1 s steps), its excess over the floor and its
     gyro axis term, m."""
@@ -200,6 +286,7 @@ def run(names=LAWS, *, hours: float = 24.0, lat_deg: float = 58.0) -> dict:
                                    save_dt_s=SAVE_DT_S)  # fmt: skip
     floor_final = float(floor.horizontal_rms_m[-1])
     equivalent = attitude_equivalent(prior, motion, duration_s=duration_s)
+    outer = outer_axis_floor(prior, motion, duration_s=duration_s)
     rows = []
     for name in names:
         named = laws.named_or_file(name)
@@ -213,6 +300,7 @@ def run(names=LAWS, *, hours: float = 24.0, lat_deg: float = 58.0) -> dict:
         "conditions": dict(grade="navigation", lat_deg=lat_deg, hours=hours, dt_s=1.0, motion="fixed"),
         "floor_final_m": floor_final,
         "attitude_equivalent": equivalent,
+        "outer_axis_floor": outer,
         "laws": rows,
     }
     five = next((r for r in rows if r["law"] == "2axis-5min"), None)
@@ -236,6 +324,12 @@ def format_table(record: dict) -> str:
                      f"{r['skew']['final_m']:.1f} | {r['symmetric']['final_m']:.1f} | {mean} |")  # fmt: skip
     lines.append(f"\nInitial attitude error like the triad rotation, no rotation: {eq['final_m']:.1f} m "
                  f"at the end, {eq['rms_m']:.1f} m RMS over the horizon.")  # fmt: skip
+    f, w = record["outer_axis_floor"], record["outer_axis_floor"]["with_skew"]
+    lines.append(f"Least cycle mean of the symmetric part (outer turns on the lattice, mean orientation "
+                 f"zero): {f['final_m']:.1f} m at the end with no cycle-mean azimuth "
+                 f"({f['final_azimuth_m']:.1f} m with up to {f['azimuth_sigmas']:g} sigma of it), "
+                 f"{f['rms_m']:.1f} m RMS over the horizon; with the triad rotation's: {w['final_m']:.1f} m "
+                 f"({w['final_azimuth_m']:.1f} m) and {w['rms_m']:.1f} m RMS.")  # fmt: skip
     if "target" in record:
         t = record["target"]
         lines.append(f"Target (a third of 2axis-5min's excess): {t['excess_final_m']:.1f} m; with the "

@@ -1,6 +1,8 @@
 """experiments/misalignment_limit.py: the skew part of the gyro axis angles (the gyro triad's
 rotation ``u``) costs every bias-cancelling dual-axis law what an initial attitude error ``u``
-costs with no rotation, measured by two engines against a third run."""
+costs with no rotation, measured by two engines against a third run; and along the outer
+gimbal's axis the cycle mean of all six angles is set by the start, which bounds the symmetric
+part's."""
 
 import json
 
@@ -9,9 +11,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import rotopt
 from rotopt import laws
 from rotopt.imu import ImuErrors, gyro_matrix
 from rotopt.laws.base import chain_dcm
+from rotopt.motion import Stationary
+from rotopt.units import DEG
 
 import experiment_scripts
 
@@ -129,3 +134,42 @@ def test_the_symmetric_part_is_about_what_its_cycle_mean_costs(record):
         exact, from_mean = rows[name]["symmetric"]["rms_m"], rows[name]["cycle_mean"]["symmetric"]["rms_m"]
         assert exact == pytest.approx(from_mean, rel=0.25), name
     assert "cycle_mean" not in rows["none"]
+
+
+def test_the_outer_axis_row_of_the_cycle_mean_is_the_closed_form():
+    """Along body ``x`` (the outer gimbal's axis) the attitude error of the six angles is
+    ``-(C_x(t) - C_x(0)) (e_z x M e_z)`` on every path whose outer turns are made with the inner
+    gimbal on the 90 deg lattice, so its cycle mean follows from the start and the mean
+    orientation alone, against the whole path's midpoint sums (a 30- and a 20-flip design among
+    them, measured within 3.1e-6). An outer turn made with the inner gimbal at 45 deg, where body
+    ``x`` is no sensor axis, breaks it (0.41 off)."""
+    for name in ("2axis-16pos", "2axis-5min", "2axis-designed-nav", "2axis-designed-ship"):
+        law = laws.get(name)
+        closed, whole = ml.outer_axis_tilt(law, samples=SAMPLES), ml.cycle_mean_tilt(law, samples=SAMPLES)
+        np.testing.assert_allclose(closed, whole[0], atol=1e-5, err_msg=name)
+        assert np.abs(closed).max() > 0.9, name  # a unit-size row: the start's, the mean nearly zero
+    off = laws.FlipSequence(axes=("x", "z"), step_axes=(1, 0, 1, 0),
+                            step_angles_rad=jnp.array([45.0, 90.0, -45.0, -90.0]) * DEG,
+                            dwell_s=jnp.asarray(60.0), flip_rate_rps=jnp.asarray(10.0 * DEG),
+                            ramp_s=jnp.asarray(2.0))  # fmt: skip
+    closed, whole = ml.outer_axis_tilt(off, samples=SAMPLES), ml.cycle_mean_tilt(off, samples=SAMPLES)
+    assert np.abs(closed - whole[0]).max() > 0.1
+
+
+def test_no_law_has_a_symmetric_cycle_mean_below_the_outer_axis_floor(record):
+    """The bound of :func:`outer_axis_floor` against the cycle means of the fixture's laws (2 h),
+    and ``2axis-16pos-improved``, whose cycle-mean tilt has no North part, at it (122.4 against
+    121.2 m at 2 h, 57.57 against 57.57 m at 24 h, measured)."""
+    floor = record["outer_axis_floor"]
+    assert 0.0 < floor["final_azimuth_m"] < floor["final_m"]
+    skew = record["attitude_equivalent"]["final_m"]
+    assert floor["with_skew"]["final_m"] == pytest.approx(np.hypot(floor["final_m"], skew))
+    for row in record["laws"]:
+        if "cycle_mean" in row:
+            mean = row["cycle_mean"]["symmetric"]
+            assert mean["rms_m"] >= floor["rms_m"] and mean["final_m"] >= floor["final_azimuth_m"], row["law"]
+    prior, motion = rotopt.imu.grade("navigation"), Stationary(lat_deg=58.0)
+    best = ml.cycle_mean_equivalent(laws.get("2axis-16pos-improved"), prior, motion, duration_s=7200.0)
+    best = best["symmetric"]
+    assert best["final_m"] == pytest.approx(floor["final_m"], rel=0.02)
+    assert best["rms_m"] >= floor["rms_m"]
