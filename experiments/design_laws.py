@@ -24,7 +24,11 @@ the ship of issue #11 as well):
    the covariance at 1 s (:func:`_refine_dwells`): on the azimuth axis the cycle length is the
    whole trade-off, the scale-factor asymmetry's cost (``k |omega|``, a vertical drift no
    turn direction cancels) falling as 1 / cycle and the horizontal biases' residual growing
-   toward the Schuler period.
+   toward the Schuler period. ``2axis-designed-nav`` does the same with each scaled law's
+   dwells then changed by the least amount that zeroes its mean orientation, moves included
+   (:func:`rotopt.laws.zero_mean_orientation`): the anneal's lattice of dwells leaves the
+   moves' share of the biases unmodulated, and with it zero shorter cycles cost no bias drift
+   and less bias instability.
 3. **Verdict** with the full covariance (``rotopt.covariance``, every term, noise included,
    1 s steps: 2 s steps alias the 2 s raised-cosine ramps and overstate the gyro-delay term),
    against the law-invariant floor of the gimbal set and the library laws, and the gimbal
@@ -151,8 +155,14 @@ def calib_start() -> laws.DesignedFlips:
     return _designable_per_step(laws.get("2axis-calib", dwell_s=240.0))
 
 
+NAV_2026_12_16 = HERE / "laws" / "2axis-designed-nav-2026-12-16.json"
+"""``2axis-designed-nav`` as annealed on 2026-12-16, before its mean orientation was zeroed
+(2026-12-25): the start of ``2axis-designed-universal``."""
+
+
 def universal_start() -> laws.DesignedFlips:
-    """``2axis-designed-nav`` with its dwells 1.75 times longer, made designable (one dwell per step).
+    """``2axis-designed-nav`` of 2026-12-16 (:data:`NAV_2026_12_16`) with its dwells 1.75 times
+    longer, made designable (one dwell per step).
 
     The navigation design never makes the x and y gyro biases good in 24 h: its 20-100 s dwells
     carry little bias information between flips. Scaling its dwells trades one for the other
@@ -161,13 +171,14 @@ def universal_start() -> laws.DesignedFlips:
     gyro bias is never good; at 1.7 all are good in 15.2 h at 1097.1 m; at 1.8 in 14.1 h at
     1130.0 m; at 2.0 in 12.2 h at 1276.0 m. The search starts at 1.75, between the targets.
     """
-    base = laws.get("2axis-designed-nav")
+    base = laws.load(NAV_2026_12_16)
     return _designable_per_step(eqx.tree_at(lambda m: m.dwell_s, base, base.dwell_s * 1.75))
 
 
 DESIGNS = {
     "2axis-designed-nav": dict(
-        description="rotopt design, dual axis, fixed base: 16 lattice positions, 2:1 dwells, annealed",
+        description="rotopt design, dual axis, fixed base: 16 lattice positions, 2:1 dwells, annealed, "
+        "then dwells scaled and the mean orientation zeroed",
         motion="fixed",
         start=dual_axis_start,
         gimbal_axes=("x", "z"),
@@ -176,6 +187,8 @@ DESIGNS = {
         iterations=400,
         population=32,
         dwell_choices_s=(20.0, 40.0, 60.0, 80.0, 100.0),
+        dwell_scales=(0.4, 0.45, 0.5, 0.55, 0.6, 0.75, 1.0),
+        zero_mean=True,
         compare=("2axis-5min", "2axis-16pos", "2axis-16pos-improved", "2axis-8pos", "2axis-calib"),
     ),
     "1axis-designed-nav": dict(
@@ -358,18 +371,30 @@ def resume_from(ckpt: Path, settings: dict, iterations: int, progress: bool = Tr
     return state
 
 
-def _refine_dwells(law, scales, prior, base, duration_s):
+def _refine_dwells(law, scales, prior, base, duration_s, zero_mean: bool = False):
     """Stage 2b: the annealed law with all its dwells scaled by each of ``scales``, judged by the
     covariance at 1 s (``statistic="both"``, all in one batched call); the best that meets the
     limits. The search criterion is deterministic and sampled; this settles the cycle length,
     where the scale-factor asymmetry (its cost falls as 1 / cycle) meets the residual of the
-    horizontal biases (it grows toward the Schuler period), on the full error."""
+    horizontal biases (it grows toward the Schuler period), on the full error.
+
+    With ``zero_mean`` each scaled law (its dwells held at 10 s or more) then gets the least
+    change of its dwells that makes its mean orientation zero, moves included
+    (:func:`rotopt.laws.zero_mean_orientation`). The anneal picks dwells from a few values, so
+    the moves leave a few percent of the biases unmodulated (``2axis-designed-nav`` as annealed:
+    3.4 %, its gyro-bias term 50.7 m at 24 h); with the mean zero, shorter cycles pay less bias
+    instability and accelerometer-bias residual (the Gauss-Markov bias and the accelerometer
+    biases' first moment both grow with the cycle) without a bias drift in exchange."""
     cands = [eqx.tree_at(lambda m: m.dwell_s, law, law.dwell_s * f) for f in scales]
+    if zero_mean:
+        cands = [laws.zero_mean_orientation(eqx.tree_at(lambda m: m.dwell_s, c, jnp.maximum(c.dwell_s, 10.0)))
+                 for c in cands]  # fmt: skip
     nav = ob.Navigation(prior, base, duration_s=duration_s, dt_s=1.0, save_dt_s=600.0, statistic="both")
     scores = np.asarray(rotopt.batch.evaluate(nav, rotopt.batch.stack(cands)))
     met = [laws.GimbalLimits().check(c).met for c in cands]
     best = int(np.argmin(np.where(met, scores, np.inf)))
-    return cands[best], {"method": "dwells scaled, rotopt.objectives.Navigation(dt_s=1.0, statistic='both')",
+    method = "dwells scaled" + (", then rotopt.laws.zero_mean_orientation" if zero_mean else "")
+    return cands[best], {"method": method + ", rotopt.objectives.Navigation(dt_s=1.0, statistic='both')",
                          "dwell_scales": list(scales), "criterion_m": [float(x) for x in scores],
                          "picked_scale": float(scales[best])}  # fmt: skip
 
@@ -568,7 +593,8 @@ def _anneal_design(name: str, spec: dict, iterations: int | None, progress: bool
                                     base, duration_s, progress)  # fmt: skip
     refine = None
     if spec.get("dwell_scales"):
-        law, refine = _refine_dwells(law, spec["dwell_scales"], prior, base, duration_s)
+        law, refine = _refine_dwells(law, spec["dwell_scales"], prior, base, duration_s,
+                                     zero_mean=spec.get("zero_mean", False))  # fmt: skip
     search_s = time.perf_counter() - t0
     limits = laws.GimbalLimits().check(law)
     criterion_start = float(eqx.filter_jit(crit)(start))

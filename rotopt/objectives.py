@@ -742,8 +742,8 @@ class CycleResponse(eqx.Module):
     in it. A law without a finite cycle is sampled over ``duration_s``. Keep the samples at most
     half a flip ramp apart (:func:`samples_for`; ``values`` warns otherwise): farther apart, the
     raised-cosine accelerations alias and the gyro-delay term comes out many times too large
-    (``2axis-designed-nav`` with doubled dwells, 4236 s cycle: 5197 m with 2048 samples, 1276 m
-    with 8192).
+    (the navigation design of 2026-12-16 with doubled dwells, 4236 s cycle: 5197 m with 2048
+    samples, 1276 m with 8192).
 
     On a ship, pass the motion at rest (``Stationary`` at its latitude and heading) and the hull's
     rate covariance ``hull_rate_cov_rps2`` (:func:`hull_rate_covariance` of the ship): the

@@ -1,5 +1,5 @@
 """The discrete template search (optimize.anneal) and the flip-law transforms it works with
-(laws.retrace, laws.compact, laws.variants, laws.split_flips)."""
+(laws.retrace, laws.compact, laws.variants, laws.split_flips, laws.zero_mean_orientation)."""
 
 import json
 
@@ -118,6 +118,64 @@ def test_split_flips_stop_halfway_with_sensor_x_vertical():
         laws.split_flips(law, [4], 25.0)
     with pytest.raises(ValueError, match="dwell_s: expected a positive"):
         laws.split_flips(law, [1], 0.0)
+
+
+NAV_2026_12_16 = experiment_scripts.load("design_laws").NAV_2026_12_16
+
+
+def _mean_orientation(law, samples=200_000):
+    """Midpoint sum of ``C_s^b`` over one cycle of the law's own angles (moves included)."""
+    t = (jnp.arange(samples, dtype=float) + 0.5) * (float(law.period_s) / samples)
+    return np.asarray(jnp.mean(jax.vmap(lambda s: laws.chain_dcm(law.axes, law.angles_rad(s)))(t), axis=0))
+
+
+def test_zero_mean_orientation_takes_the_moves_share_out_of_the_mean():
+    annealed = laws.load(NAV_2026_12_16)  # the navigation design as annealed: dwells on a lattice
+    assert np.abs(_mean_orientation(annealed)).max() > 0.03
+    out = laws.zero_mean_orientation(annealed)
+    assert out.step_axes == annealed.step_axes
+    np.testing.assert_array_equal(np.asarray(out.step_angles_rad), np.asarray(annealed.step_angles_rad))
+    np.testing.assert_allclose(_mean_orientation(out), 0.0, atol=1e-7)
+    change = np.asarray(out.dwell_s) - np.asarray(annealed.dwell_s)
+    assert 1.0 < np.abs(change).max() < 12.0  # 10.3 s measured, of 20-100 s dwells
+    # the least change: orthogonal to every change of the dwells that keeps the mean (the null
+    # space of the dwells' orientations, built here from the angles held in each dwell)
+    held = np.stack([np.asarray(laws.chain_dcm(annealed.axes, annealed.angles_rad(t))).ravel()
+                     for t in np.asarray(annealed.dwell_midpoints_s())], axis=1)  # fmt: skip
+    null = np.linalg.svd(held)[2][np.linalg.matrix_rank(held):]
+    assert null.shape[0] > 10 and np.abs(null @ change).max() < 1e-8 * np.abs(change).max()
+    # short dwells: those the least change would take below the minimum are held there
+    halved = eqx.tree_at(lambda m: m.dwell_s, annealed, jnp.maximum(annealed.dwell_s * 0.5, 10.0))
+    short = laws.zero_mean_orientation(halved)
+    assert np.asarray(short.dwell_s).min() == pytest.approx(10.0) and float(short.period_s) < 1400.0
+    np.testing.assert_allclose(_mean_orientation(short), 0.0, atol=1e-7)
+    # a law already at zero mean is left as it is
+    sixteen = laws.get("2axis-16pos")
+    np.testing.assert_allclose(np.asarray(laws.zero_mean_orientation(sixteen).dwell_s), 180.0, atol=1e-9)
+    # 2axis-5min's inner half turns there and back both sweep sensor y through the same side
+    # of body x: dwells cannot cancel what the moves leave
+    assert abs(_mean_orientation(laws.get("2axis-5min"))[0, 1]) > 0.01
+    with pytest.raises(ValueError, match="no dwells of at least 10.0 s"):
+        laws.zero_mean_orientation(laws.get("2axis-5min"))
+    with pytest.raises(ValueError, match="min_dwell_s"):
+        laws.zero_mean_orientation(annealed, min_dwell_s=0.0)
+    with pytest.raises(ValueError, match="at least min_dwell_s"):
+        laws.zero_mean_orientation(annealed, min_dwell_s=30.0)
+
+
+def test_a_zero_mean_orientation_modulates_the_gyro_biases_away():
+    """Second method, the covariance (6 h at 1 s, the gyro-bias term alone): the moves' share of
+    the mean orientation is a drift of the gyro biases that the zeroed dwells remove (70.6 m
+    against 22.1 m measured)."""
+    annealed = laws.load(NAV_2026_12_16)
+    std = rotopt.ImuErrors(gyro_bias_rps=rotopt.imu.grade("navigation").std.gyro_bias_rps)
+    prior = rotopt.ImuPrior(name="gyro bias", std=std)
+    final = {}
+    for name, law in (("annealed", annealed), ("zeroed", laws.zero_mean_orientation(annealed))):
+        r = rotopt.covariance(ob.for_report(law, 21600.0, 1.0), prior, BASE, duration_s=21600.0, dt_s=1.0,
+                              save_dt_s=600.0, terms=False)  # fmt: skip
+        final[name] = float(np.asarray(r.horizontal_rms_m)[-1])
+    assert final["zeroed"] < 0.5 * final["annealed"], final
 
 
 def _bias_only_criterion():

@@ -4,7 +4,7 @@ from rotopt.laws.base import AbstractRotationLaw, GimbalState, chain_dcm, chain_
 from rotopt.laws.continuous import ContinuousRotation
 from rotopt.laws.designable import AbstractDesignableLaw, DesignedFlips, FourierLaw, partition, trainable
 from rotopt.laws.fixed import NoRotation
-from rotopt.laws.flips import FlipSequence, compact, retrace, split_flips, variants
+from rotopt.laws.flips import FlipSequence, compact, retrace, split_flips, variants, zero_mean_orientation
 from rotopt.laws.gimbal_limits import GimbalLimits, LimitCheck, LimitsReport
 from rotopt.laws.io import fingerprint, load, save
 from rotopt.laws.library import defaults, describe, get, named_or_file, names, unknown_laws
@@ -42,4 +42,5 @@ __all__ = [
     "trainable",
     "unknown_laws",
     "variants",
+    "zero_mean_orientation",
 ]

@@ -7,6 +7,7 @@ multiple of 360 deg.
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -231,3 +232,61 @@ def compact(law: FlipSequence, *, atol_rad: float = 1e-12) -> FlipSequence:
         flip_rate_rps=law.flip_rate_rps,
         ramp_s=law.ramp_s,
     )
+
+
+def zero_mean_orientation(law: FlipSequence, *, min_dwell_s: float = 10.0) -> FlipSequence:
+    """``law`` with its dwells changed by the least amount that makes the cycle mean of its
+    orientation ``C_s^b`` zero, its moves included; every dwell stays at or above ``min_dwell_s`` (s).
+
+    Over one cycle ``int C dt = sum_j d_j C_j + sum_j int_(move j) C dt``: each dwell ``d_j``
+    holds a constant orientation ``C_j`` and the moves do not depend on the dwells, so the mean
+    is linear in them. The change is the least-squares (pseudo-inverse) solution of ``mean C = 0``;
+    a dwell it would take below ``min_dwell_s`` is held there and the others solved again. The
+    moves' integrals are Gauss-Legendre sums between the joints of their rate profiles (exact to
+    rounding for these smooth pieces). Why: a flip law's gyro and accelerometer biases are
+    modulated away only as far as its mean orientation is zero; dwells picked among a few values
+    leave what the moves contribute (``2axis-designed-nav`` as annealed: 3.4 % of a bias
+    unmodulated, its gyro-bias term 50.7 m at 24 h; 10.0 m with this change). Raises if no dwells
+    at or above the minimum give a zero mean. Concrete (not traceable)."""
+    from rotopt.laws.base import chain_dcm
+
+    if not isinstance(law, FlipSequence):
+        raise ValueError(f"law: expected a FlipSequence, got {type(law).__name__}")
+    if not (np.isfinite(min_dwell_s) and min_dwell_s > 0.0):
+        raise ValueError(f"min_dwell_s: expected a positive dwell in seconds, got {min_dwell_s!r}")
+    if np.ndim(law.flip_rate_rps) or np.ndim(law.ramp_s):
+        raise ValueError("law: zero_mean_orientation needs one flip rate and one ramp for every step")
+    n = len(law.step_axes)
+    dwell = np.broadcast_to(np.asarray(law.dwell_s, dtype=float), (n,)).copy()
+    if np.any(dwell < min_dwell_s):
+        raise ValueError(f"law: its dwells must be at least min_dwell_s={min_dwell_s} s to start from")
+    angles = np.asarray(law.step_angles_rad, dtype=float)
+    rate, ramp = float(law.flip_rate_rps), float(law.ramp_s)
+    move = np.asarray(move_duration_s(jnp.asarray(angles), rate, ramp))
+    onehot = np.eye(len(law.axes))[list(law.step_axes)]
+    before = np.concatenate([np.zeros((1, len(law.axes))), np.cumsum(angles[:, None] * onehot, axis=0)[:-1]])
+    held = np.asarray(jax.vmap(lambda a: chain_dcm(law.axes, a))(jnp.asarray(before))).reshape(n, 9).T
+    x, w = np.polynomial.legendre.leggauss(16)
+    starts = np.concatenate([[0.0], np.cumsum(dwell + move)[:-1]]) + dwell
+    nodes, weights = [], []
+    for j in range(n):
+        cruise = abs(angles[j]) / rate
+        joints = np.unique([0.0, min(ramp, cruise), max(ramp, cruise), cruise + ramp])
+        for a, b in zip(joints[:-1], joints[1:]):
+            nodes.append(starts[j] + a + (b - a) * (x + 1.0) / 2.0)
+            weights.append((b - a) / 2.0 * w)
+    c = jax.vmap(lambda t: chain_dcm(law.axes, law.angles_rad(t)))(jnp.asarray(np.concatenate(nodes)))
+    moves = np.concatenate(weights) @ np.asarray(c).reshape(-1, 9)
+    change, fixed = np.zeros(n), np.zeros(n, dtype=bool)
+    for _ in range(n):
+        need = -moves - held @ dwell - held[:, fixed] @ change[fixed]
+        free = ~fixed
+        change[free] = np.linalg.pinv(held[:, free], rcond=1e-10) @ need
+        low = free & (dwell + change < min_dwell_s)
+        if not low.any():
+            break
+        fixed |= low
+        change[low] = min_dwell_s - dwell[low]
+    if np.abs(held @ (dwell + change) + moves).max() > 1e-9 * (np.sum(dwell) + np.sum(move)):
+        raise ValueError(f"law: no dwells of at least {min_dwell_s} s give it a zero mean orientation")
+    return eqx.tree_at(lambda m: m.dwell_s, law, jnp.asarray(dwell + change))
