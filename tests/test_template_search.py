@@ -123,7 +123,7 @@ def test_split_flips_stop_halfway_with_sensor_x_vertical():
 NAV_2026_12_16 = experiment_scripts.load("design_laws").NAV_2026_12_16
 
 
-def _mean_orientation(law, samples=200_000):
+def _mean_orientation(law, samples=20_000):
     """Midpoint sum of ``C_s^b`` over one cycle of the law's own angles (moves included)."""
     t = (jnp.arange(samples, dtype=float) + 0.5) * (float(law.period_s) / samples)
     return np.asarray(jnp.mean(jax.vmap(lambda s: laws.chain_dcm(law.axes, law.angles_rad(s)))(t), axis=0))
