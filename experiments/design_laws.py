@@ -378,20 +378,22 @@ def _refine_dwells(law, scales, prior, base, duration_s, zero_mean: bool = False
     where the scale-factor asymmetry (its cost falls as 1 / cycle) meets the residual of the
     horizontal biases (it grows toward the Schuler period), on the full error.
 
-    With ``zero_mean`` each scaled law (its dwells held at 10 s or more) then gets the least
+    With ``zero_mean`` each scaled law (its dwells held at the limits' minimum, 10 s) then gets the least
     change of its dwells that makes its mean orientation zero, moves included
     (:func:`rotopt.laws.zero_mean_orientation`). The anneal picks dwells from a few values, so
     the moves leave a few percent of the biases unmodulated (``2axis-designed-nav`` as annealed:
     3.4 %, its gyro-bias term 50.7 m at 24 h); with the mean zero, shorter cycles pay less bias
     instability and accelerometer-bias residual (the Gauss-Markov bias and the accelerometer
     biases' first moment both grow with the cycle) without a bias drift in exchange."""
+    limits = laws.GimbalLimits()
     cands = [eqx.tree_at(lambda m: m.dwell_s, law, law.dwell_s * f) for f in scales]
     if zero_mean:
-        cands = [laws.zero_mean_orientation(eqx.tree_at(lambda m: m.dwell_s, c, jnp.maximum(c.dwell_s, 10.0)))
-                 for c in cands]  # fmt: skip
+        low = limits.min_dwell_s
+        cands = [laws.zero_mean_orientation(eqx.tree_at(lambda m: m.dwell_s, c, jnp.maximum(c.dwell_s, low)),
+                                            min_dwell_s=low) for c in cands]  # fmt: skip
     nav = ob.Navigation(prior, base, duration_s=duration_s, dt_s=1.0, save_dt_s=600.0, statistic="both")
     scores = np.asarray(rotopt.batch.evaluate(nav, rotopt.batch.stack(cands)))
-    met = [laws.GimbalLimits().check(c).met for c in cands]
+    met = [limits.check(c).met for c in cands]
     best = int(np.argmin(np.where(met, scores, np.inf)))
     method = "dwells scaled" + (", then rotopt.laws.zero_mean_orientation" if zero_mean else "")
     return cands[best], {"method": method + ", rotopt.objectives.Navigation(dt_s=1.0, statistic='both')",

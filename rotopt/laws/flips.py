@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from rotopt.laws.base import AbstractRotationLaw, check_axes
+from rotopt.laws.base import AbstractRotationLaw, chain_dcm, check_axes
 from rotopt.laws.profile import move_duration_s, sequence_jets
 
 
@@ -248,8 +248,6 @@ def zero_mean_orientation(law: FlipSequence, *, min_dwell_s: float = 10.0) -> Fl
     leave what the moves contribute (``2axis-designed-nav`` as annealed: 3.4 % of a bias
     unmodulated, its gyro-bias term 50.7 m at 24 h; 10.0 m with this change). Raises if no dwells
     at or above the minimum give a zero mean. Concrete (not traceable)."""
-    from rotopt.laws.base import chain_dcm
-
     if not isinstance(law, FlipSequence):
         raise ValueError(f"law: expected a FlipSequence, got {type(law).__name__}")
     if not (np.isfinite(min_dwell_s) and min_dwell_s > 0.0):
@@ -257,15 +255,16 @@ def zero_mean_orientation(law: FlipSequence, *, min_dwell_s: float = 10.0) -> Fl
     if np.ndim(law.flip_rate_rps) or np.ndim(law.ramp_s):
         raise ValueError("law: zero_mean_orientation needs one flip rate and one ramp for every step")
     n = len(law.step_axes)
-    dwell = np.broadcast_to(np.asarray(law.dwell_s, dtype=float), (n,)).copy()
+    dwell, move = (np.asarray(x, dtype=float) for x in law._durations_s())
     if np.any(dwell < min_dwell_s):
         raise ValueError(f"law: its dwells must be at least min_dwell_s={min_dwell_s} s to start from")
     angles = np.asarray(law.step_angles_rad, dtype=float)
     rate, ramp = float(law.flip_rate_rps), float(law.ramp_s)
-    move = np.asarray(move_duration_s(jnp.asarray(angles), rate, ramp))
-    onehot = np.eye(len(law.axes))[list(law.step_axes)]
-    before = np.concatenate([np.zeros((1, len(law.axes))), np.cumsum(angles[:, None] * onehot, axis=0)[:-1]])
-    held = np.asarray(jax.vmap(lambda a: chain_dcm(law.axes, a))(jnp.asarray(before))).reshape(n, 9).T
+
+    def orientation(t):
+        return chain_dcm(law.axes, law.angles_rad(t))
+
+    held = np.asarray(jax.vmap(orientation)(law.dwell_midpoints_s())).reshape(n, 9).T  # each dwell's C
     x, w = np.polynomial.legendre.leggauss(16)
     starts = np.concatenate([[0.0], np.cumsum(dwell + move)[:-1]]) + dwell
     nodes, weights = [], []
@@ -275,7 +274,7 @@ def zero_mean_orientation(law: FlipSequence, *, min_dwell_s: float = 10.0) -> Fl
         for a, b in zip(joints[:-1], joints[1:]):
             nodes.append(starts[j] + a + (b - a) * (x + 1.0) / 2.0)
             weights.append((b - a) / 2.0 * w)
-    c = jax.vmap(lambda t: chain_dcm(law.axes, law.angles_rad(t)))(jnp.asarray(np.concatenate(nodes)))
+    c = jax.vmap(orientation)(jnp.asarray(np.concatenate(nodes)))
     moves = np.concatenate(weights) @ np.asarray(c).reshape(-1, 9)
     change, fixed = np.zeros(n), np.zeros(n, dtype=bool)
     for _ in range(n):
