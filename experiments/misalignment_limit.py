@@ -141,27 +141,34 @@ def split(law, prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
     return out
 
 
-def _initial_attitude_m(cov, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
-    """Expected horizontal error, m, of an initial attitude error of covariance ``cov`` (rad^2,
-    navigation axes), no rotation and no sensor error."""
-    w, v = np.linalg.eigh(cov)
+def attitude_response(motion, *, duration_s: float, dt_s: float = 1.0) -> np.ndarray:
+    """``(N, 2, 3)``: East and North position error, m, at the saved times per rad of initial
+    attitude error about East, North and Up (no rotation, no sensor error)."""
     runs = []
     for k in range(3):
         x0 = np.zeros(9)
-        x0[:3] = np.sqrt(max(w[k], 0.0)) * v[:, k]
+        x0[k] = 1.0
         r = rotopt.propagate(laws.get("none"), ImuErrors(), motion, duration_s=duration_s, dt_s=dt_s,
                              save_dt_s=SAVE_DT_S, initial_error=jnp.asarray(x0))  # fmt: skip
-        runs.append(np.asarray(r.horizontal_error_m))
-    return _statistics(np.stack(runs))
+        runs.append(np.asarray(r.position_error_m)[:, :2])
+    return np.stack(runs, axis=-1)
 
 
-def attitude_equivalent(prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
+def _initial_attitude_m(cov, response) -> dict:
+    """Expected horizontal error, m, of an initial attitude error of covariance ``cov`` (rad^2,
+    navigation axes), no rotation and no sensor error, from ``response``
+    (:func:`attitude_response`): its variance at each time is ``tr(H cov H^T)``."""
+    var = np.einsum("nai,ij,naj->n", response, cov, response)
+    return {"final_m": float(np.sqrt(var[-1])), "rms_m": float(np.sqrt(np.mean(var)))}
+
+
+def attitude_equivalent(prior, response) -> dict:
     """Expected horizontal error, m, of an initial attitude error distributed like the triad
-    rotation ``u`` (no rotation, no sensor error): per nav axis, and in total."""
+    rotation ``u`` (no rotation, no sensor error; ``response`` of :func:`attitude_response`):
+    per nav axis, and in total."""
     sigma = _sigma(prior)
     cov = sum(np.outer(u, u) for u in map(triad_rotation, part_bases()["skew"] * sigma))
-    return {**_initial_attitude_m(cov, motion, duration_s=duration_s, dt_s=dt_s),
-            "u_sigma_arcsec": (np.sqrt(np.diag(cov)) / ARCSEC).tolist()}  # fmt: skip
+    return {**_initial_attitude_m(cov, response), "u_sigma_arcsec": (np.sqrt(np.diag(cov)) / ARCSEC).tolist()}
 
 
 def cycle_mean_tilt(law, *, samples: int = 16384) -> np.ndarray:
@@ -192,30 +199,17 @@ def cycle_mean_tilt(law, *, samples: int = 16384) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def cycle_mean_equivalent(law, prior, motion, *, duration_s: float, dt_s: float = 1.0) -> dict:
+def cycle_mean_equivalent(law, prior, response) -> dict:
     """Expected horizontal error, m, of an initial attitude error distributed like the cycle mean
-    of :func:`cycle_mean_tilt`, for the skew and the symmetric part of the gyro axis angles
-    (``{"skew": {...}, "symmetric": {...}}``, each with ``final_m``, ``rms_m`` and
-    ``tilt_sigma_arcsec``, the RSS of the cycle mean's two tilts)."""
+    of :func:`cycle_mean_tilt` (``response`` of :func:`attitude_response`), for the skew and the
+    symmetric part of the gyro axis angles (``{"skew": {...}, "symmetric": {...}}``, each with
+    ``final_m``, ``rms_m`` and ``tilt_sigma_arcsec``, the RSS of the cycle mean's two tilts)."""
     sigma, tilt, out = _sigma(prior), cycle_mean_tilt(law), {}
     for part, basis in part_bases().items():
         cov = sigma**2 * tilt @ basis.T @ basis @ tilt.T
-        out[part] = {**_initial_attitude_m(cov, motion, duration_s=duration_s, dt_s=dt_s),
+        out[part] = {**_initial_attitude_m(cov, response),
                      "tilt_sigma_arcsec": float(np.sqrt(cov[0, 0] + cov[1, 1]) / ARCSEC)}  # fmt: skip
     return out
-
-
-def attitude_response(motion, *, duration_s: float, dt_s: float = 1.0) -> np.ndarray:
-    """``(N, 2, 3)``: East and North position error, m, at the saved times per rad of initial
-    attitude error about East, North and Up (no rotation, no sensor error)."""
-    runs = []
-    for k in range(3):
-        x0 = np.zeros(9)
-        x0[k] = 1.0
-        r = rotopt.propagate(laws.get("none"), ImuErrors(), motion, duration_s=duration_s, dt_s=dt_s,
-                             save_dt_s=SAVE_DT_S, initial_error=jnp.asarray(x0))  # fmt: skip
-        runs.append(np.asarray(r.position_error_m)[:, :2])
-    return np.stack(runs, axis=-1)
 
 
 def outer_axis_tilt(law, *, samples: int = 16384) -> np.ndarray:
@@ -234,8 +228,7 @@ def outer_axis_tilt(law, *, samples: int = 16384) -> np.ndarray:
                      for e in np.eye(6)])  # fmt: skip
 
 
-def outer_axis_floor(prior, motion, *, duration_s: float, dt_s: float = 1.0,
-                     azimuth_sigmas: float = 4.0) -> dict:  # fmt: skip
+def outer_axis_floor(prior, response, *, azimuth_sigmas: float = 4.0) -> dict:
     """The least expected error, m, that the symmetric part's cycle mean can cost a law of the
     chain ``("x", "z")`` on a fixed base at heading 0 whose mean orientation is zero and whose
     outer turns are made with the inner gimbal on the 90 deg lattice (module docstring): an East
@@ -243,14 +236,14 @@ def outer_axis_floor(prior, motion, *, duration_s: float, dt_s: float = 1.0,
     chosen to do the least harm.
 
     ``rms_m``: over the horizon, any North tilt and azimuth, ``s / sqrt(2 (W^-1)_EE)`` with ``W``
-    the horizon's mean of ``H^T H`` (:func:`attitude_response`). ``final_m``: at the last time,
+    the horizon's mean of ``H^T H`` (``response``, :func:`attitude_response`). ``final_m``: at the last time,
     any North tilt, no azimuth; ``final_azimuth_m``: the same with a cycle-mean azimuth of up to
     ``azimuth_sigmas`` times ``s`` (at one time ``H`` has rank 2, so an unbounded azimuth could
     cancel the East tilt's error there). ``with_skew``: each in quadrature with the skew part's
     cycle mean, the initial attitude error ``u`` (:func:`attitude_equivalent`)."""
     sigma = _sigma(prior)
     x_e = sigma / np.sqrt(2.0)
-    h = attitude_response(motion, duration_s=duration_s, dt_s=dt_s)
+    h = response
     w_mean = np.mean(np.einsum("nai,naj->nij", h, h), axis=0)
     rms = x_e / np.sqrt(np.linalg.inv(w_mean)[0, 0])
     he, hn, hu = (h[-1][:, k] for k in range(3))
@@ -260,7 +253,7 @@ def outer_axis_floor(prior, motion, *, duration_s: float, dt_s: float = 1.0,
     bound = azimuth_sigmas * sigma
     x_u = float(np.clip(-(pu @ pe) / (pu @ pu), -bound, bound))
     final_az = float(np.linalg.norm(pe + pu * x_u))
-    skew = attitude_equivalent(prior, motion, duration_s=duration_s, dt_s=dt_s)
+    skew = attitude_equivalent(prior, response)
     with_skew = {"rms_m": float(np.hypot(rms, skew["rms_m"])),
                  "final_m": float(np.hypot(final, skew["final_m"])),
                  "final_azimuth_m": float(np.hypot(final_az, skew["final_m"]))}  # fmt: skip
@@ -285,8 +278,9 @@ def run(names=LAWS, *, hours: float = 24.0, lat_deg: float = 58.0) -> dict:
     floor = rotopt.invariant_floor(prior, motion, gimbal_axes=("x", "z"), duration_s=duration_s, dt_s=1.0,
                                    save_dt_s=SAVE_DT_S)  # fmt: skip
     floor_final = float(floor.horizontal_rms_m[-1])
-    equivalent = attitude_equivalent(prior, motion, duration_s=duration_s)
-    outer = outer_axis_floor(prior, motion, duration_s=duration_s)
+    response = attitude_response(motion, duration_s=duration_s)  # every initial-attitude equivalent's
+    equivalent = attitude_equivalent(prior, response)
+    outer = outer_axis_floor(prior, response)
     rows = []
     for name in names:
         named = laws.named_or_file(name)
@@ -294,7 +288,7 @@ def run(names=LAWS, *, hours: float = 24.0, lat_deg: float = 58.0) -> dict:
         row = {"law": name, **split(law, prior, motion, duration_s=duration_s),
                **excess(law, prior, motion, floor_final, duration_s=duration_s)}
         if named.axes and np.isfinite(float(named.period_s)):  # a cycle to average over
-            row["cycle_mean"] = cycle_mean_equivalent(named, prior, motion, duration_s=duration_s)
+            row["cycle_mean"] = cycle_mean_equivalent(named, prior, response)
         rows.append(row)
     record = {
         "conditions": dict(grade="navigation", lat_deg=lat_deg, hours=hours, dt_s=1.0, motion="fixed"),

@@ -169,7 +169,8 @@ def test_no_law_has_a_symmetric_cycle_mean_below_the_outer_axis_floor(record):
             mean = row["cycle_mean"]["symmetric"]
             assert mean["rms_m"] >= floor["rms_m"] and mean["final_m"] >= floor["final_azimuth_m"], row["law"]
     prior, motion = rotopt.imu.grade("navigation"), Stationary(lat_deg=58.0)
-    best = ml.cycle_mean_equivalent(laws.get("2axis-16pos-improved"), prior, motion, duration_s=7200.0)
+    response = ml.attitude_response(motion, duration_s=7200.0)
+    best = ml.cycle_mean_equivalent(laws.get("2axis-16pos-improved"), prior, response)
     best = best["symmetric"]
     assert best["final_m"] == pytest.approx(floor["final_m"], rel=0.02)
     assert best["rms_m"] >= floor["rms_m"]
