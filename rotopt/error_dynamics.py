@@ -86,7 +86,8 @@ def error_matrix_stages(kin: Kinematics, mask, fixed_base: bool):
     points (:func:`rotopt.kinematics.grid_kinematics`) are ``kin``: ``(n, 3, 9, 9)``, or on a
     fixed base, where ``F`` is the same at every time, ``(3, 9, 9)`` with no step axis (its
     transition is then one matrix for every step; ``kin`` may then be
-    :func:`rotopt.kinematics.fixed_base_grid`'s, whose body fields are not batched)."""
+    :func:`rotopt.kinematics.fixed_base_grid`'s, whose body fields are not batched, or the
+    body's own :class:`rotopt.kinematics.BodyKinematics`: ``F`` reads only the body's fields)."""
     if fixed_base:
         one = kin if jnp.ndim(kin.lat_rad) == 0 else jax.tree.map(lambda a: a[0], kin)
         f = error_matrix(one) * mask[:, None]

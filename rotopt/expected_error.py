@@ -26,12 +26,15 @@ from rotopt.integrate import (
     rk4_affine,
     rk4_lyapunov_forcing,
     rk4_lyapunov_forcing_blocks,
+    run_lengths,
+    run_sums,
+    run_weights,
     scale_columns,
     scan_grid,
     time_grid,
     transition_inputs,
 )
-from rotopt.kinematics import grid_kinematics, stages
+from rotopt.kinematics import body_kinematics, grid_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.laws.sampled import engine_law
 from rotopt.motion import AbstractMotion
@@ -118,18 +121,22 @@ def _bias_transition(f, b, decay, dt):
 def _step(c, step):
     """The covariance state ``c = (S, P_w, p_gm[, p_rw])`` after one step (the rate random walk
     channel only where the prior has one; each bias channel ``p = (P_xx, P_xb, p_bb)``; ``P_w``
-    ``None`` where the white noise runs in the Gauss-Markov channel, its forcing ``Q_w`` too)."""
+    ``None`` where the white noise runs in the Gauss-Markov channel, its forcing ``Q_w`` too;
+    ``S`` ``None`` where the sensitivities advance a run of steps at once, on a fixed base, and
+    their forcing ``m`` too)."""
     sens, p_white, *p_bias = c
     mn, mc, qw, *bias = step
-    n, p = mn.shape[-1], sens.shape[1]
-    white = () if p_white is None else (p_white,)
-    left = mn @ jnp.concatenate([sens, *white, *(a for pb in p_bias for a in pb[:2])], axis=1)
-    chunks = jnp.split(left, np.cumsum([p, n][: 1 + len(white)] + [n, 6] * len(p_bias))[:-1], axis=1)
-    sens, m_white, m_bias = chunks[0] + mc, chunks[1 : 1 + len(white)], chunks[1 + len(white) :]
-    squares = jnp.concatenate([*m_white, *m_bias[0::2]], axis=0) @ mn.T
+    n = mn.shape[-1]
+    own = [a for a in (sens, p_white) if a is not None]
+    blocks = own + [a for pb in p_bias for a in pb[:2]]
+    left = mn @ jnp.concatenate(blocks, axis=1)
+    chunks = jnp.split(left, np.cumsum([a.shape[1] for a in blocks])[:-1], axis=1)
+    m_own, m_bias = chunks[: len(own)], chunks[len(own) :]
+    sens = None if sens is None else m_own.pop(0) + mc
+    squares = jnp.concatenate([*m_own, *m_bias[0::2]], axis=0) @ mn.T
     out = [sens, None if p_white is None else 0.5 * (squares[:n] + squares[:n].T) + qw]
     channels = zip(p_bias, m_bias[1::2], bias, strict=True)
-    for i, ((_, _, bb), m_xb, (x, d, q_xx, q_xb, q_bb)) in enumerate(channels, start=len(white)):
+    for i, ((_, _, bb), m_xb, (x, d, q_xx, q_xb, q_bb)) in enumerate(channels, start=len(m_own)):
         z_xt = (2.0 * m_xb + scale_columns(x, bb)) @ x.T  # 2 Z X^T: xx + xx^T below halves it
         xx = squares[n * i : n * (i + 1)] + z_xt
         xb = scale_columns(m_xb + scale_columns(x, bb), d)
@@ -162,15 +169,28 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
         return noise_input_matrix(kin, mask), forcing_matrix(clean, DETERMINISTIC, kin) * mask[:, None]
 
     per_point = jax.vmap(per_kin)
+    if motion.fixed_base:
+        # One system matrix and transition for every step; a run of s steps moves the
+        # sensitivities by M^s and a sum over its points with weights that depend on s alone.
+        pos0 = motion.initial_position
+        f_fixed = error_matrix_stages(body_kinematics(motion, 0.0, pos0[0], pos0[2]), mask, True)
+        m_fixed = rk4_affine(f_fixed, None, dt)[0]
+        weights = {s: run_weights(m_fixed, f_fixed, dt, s) for s in run_lengths(save_every, block_steps)}
 
     def step_maps(kin):
-        """The transition ``M`` (``(9, 9)`` on a fixed base, the same for every step; else
-        ``(n, 9, 9)``) and the other maps ``(n, ...)`` of the steps whose ``2n + 1`` points are
-        ``kin``."""
-        f = error_matrix_stages(kin, mask, motion.fixed_base)
-        b, b_coef = stages(per_point(kin))
+        """``(M, coef, maps)``: the transition ``M`` (``(9, 9)`` on a fixed base, the same for
+        every step; else ``(n, 9, 9)``), the sensitivities' forcing and the noise channels' maps
+        ``(n, ...)`` of the steps whose ``2n + 1`` points are ``kin``. The forcing is the
+        per-point ``(2n + 1, 9, p)`` on a fixed base, where a run of steps is one product
+        (:func:`rotopt.integrate.run_weights`), else each step's ``m`` ``(n, 9, p)``."""
+        b_points, b_coef = per_point(kin)
+        b = stages(b_points)
         n_steps = b.shape[0]
-        m_nav, m_coef = rk4_affine(f, b_coef, dt)
+        if motion.fixed_base:
+            f, m_nav, m_coef = f_fixed, m_fixed, None
+        else:
+            f = error_matrix_stages(kin, mask, fixed_base=False)
+            m_nav, m_coef = rk4_affine(f, stages(b_coef), dt)
         q_white = scale_columns(b, white**2) @ jnp.swapaxes(b, -1, -2)
         # Without the budget the white noise runs in the Gauss-Markov channel (the covariance is
         # linear in the noise intensity, so the channel's navigation block is the sum of both).
@@ -181,26 +201,41 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
             q_nav = None if with_terms or i else q_white
             *qd, bb = rk4_lyapunov_forcing_blocks(f, b, decay, q, dt, q_nav)  # d, bb: the same every step
             bias.append((x, jnp.broadcast_to(d, (n_steps, 6)), *qd, jnp.broadcast_to(bb, (n_steps, 6))))
-        return m_nav, (m_coef, qd_white, *bias)
+        return m_nav, (b_coef if motion.fixed_base else None), (m_coef, qd_white, *bias)
 
     def block(carry, k0, n_steps, keep):
         pos, *c = carry
         kin, pos_after = grid_kinematics(motion, law, pos, k0, n_steps, dt)
-        maps, split = transition_inputs(*step_maps(kin))  # fixed base: one transition, not scanned
+        m_nav, coef, step_inputs = step_maps(kin)
+        maps, split = transition_inputs(m_nav, step_inputs)  # fixed base: one transition, not scanned
+        # Blocks hold whole save intervals (``keep``: the last step of each) or part of one; the
+        # state is saved at the end of each interval only. On a fixed base the sensitivities
+        # advance by a whole interval at once, ``S <- M^s S + sum``, the sums of all intervals
+        # one product (run_sums); the noise channels step by step.
+        runs = max(len(keep), 1)
+        run = n_steps // runs
+        if motion.fixed_base:
+            g, m_run = weights[run]
+            increments = run_sums(g, coef, run, dt)  # (runs, 9, p)
+        else:
+            increments = None
 
         def step(c, s):
             m_nav, rest = split(s)
             return _step(c, (m_nav, *rest))
 
-        def interval(c, maps):
-            return jax.lax.scan(lambda c, s: (step(c, s), None), c, maps)[0]
+        def interval(c, maps, increment):
+            sens, *noise_c = c
+            inner = (None if motion.fixed_base else sens, *noise_c)
+            sens_after, *noise_c = jax.lax.scan(lambda c, s: (step(c, s), None), inner, maps)[0]
+            return (m_run @ sens + increment if motion.fixed_base else sens_after, *noise_c)
 
-        # Blocks hold whole save intervals (``keep``: the last step of each) or part of one; the
-        # state is saved at the end of each interval only.
         if not keep:
-            return (pos_after[-1], *interval(tuple(c), maps)), None
-        maps = jax.tree.map(lambda a: a.reshape((len(keep), n_steps // len(keep)) + a.shape[1:]), maps)
-        c, saved = jax.lax.scan(lambda c, m: (lambda c: (c, _saved_noise(c)))(interval(c, m)), tuple(c), maps)
+            last = None if increments is None else increments[0]
+            return (pos_after[-1], *interval(tuple(c), maps, last)), None
+        maps = jax.tree.map(lambda a: a.reshape((runs, run) + a.shape[1:]), maps)
+        c, saved = jax.lax.scan(lambda c, m: (lambda c: (c, _saved_noise(c)))(interval(c, *m)), tuple(c),
+                                (maps, increments))  # fmt: skip
         return (pos_after[-1], *c), (pos_after[jnp.array(keep, dtype=int)],) + saved
 
     def _saved_noise(c):

@@ -110,6 +110,46 @@ def rk4_affine(f_stages, u_stages, dt):
     return m_mat, None if u_stages is None else weighted(u_stages)
 
 
+def transition_powers(m_mat, count):
+    """``(count, n, n)``: ``M^0 .. M^(count - 1)`` of one ``(n, n)`` transition, by doubling
+    (``log2(count)`` batched products, not ``count`` sequential ones)."""
+    powers, top = jnp.eye(m_mat.shape[-1])[None], m_mat
+    while powers.shape[0] < count:
+        powers = jnp.concatenate([powers, top @ powers])
+        top = top @ top
+    return powers[:count]
+
+
+def run_weights(m_mat, f_stages, dt, steps):
+    """``(G, M^steps)``: ``steps`` RK4 steps of ``x' = F x + u`` with one transition ``M`` for
+    every step (a fixed base) as one linear map of the forcing at their ``2 steps + 1`` points.
+
+    The recursion ``x_{k+1} = M x_k + m_k`` (:func:`rk4_affine`'s ``m_k = dt/6 (W0 u_{2k} + W1
+    u_{2k+1} + u_{2k+2})``) ends at ``M^steps x_0 + sum_k M^(steps-1-k) m_k``, and the sum is
+    ``sum_q G_q u_q + dt/6 u_{2 steps}`` over the points ``q < 2 steps``: point ``2k`` weighs
+    ``dt/6 (M^(steps-1-k) W0 + M^(steps-k))`` (the start of step ``k`` and the end of step ``k -
+    1``; the first point only the former) and point ``2k + 1`` weighs ``dt/6 M^(steps-1-k) W1``.
+    ``G`` is ``(n, 2 steps n)``, the points' weights side by side, so that the sum over a run of
+    point-first forcings ``(2 steps, n, p)`` is one matrix product; the same sum as the recursion,
+    reassociated (equal to rounding). ``f_stages``: ``(3, n, n)``, the system at the stages."""
+    w0, w1 = rk4_weights(f_stages, dt)
+    powers = transition_powers(m_mat, steps + 1)
+    before_end = powers[steps - 1 :: -1]  # M^(steps-1-k), k = 0 .. steps-1
+    even = (before_end @ w0).at[1:].add(before_end[:-1])
+    g = (dt / 6.0) * jnp.stack([even, before_end @ w1], axis=1)  # (steps, 2, n, n): points 2k, 2k+1
+    n = m_mat.shape[-1]
+    return jnp.moveaxis(g.reshape(2 * steps, n, n), 1, 0).reshape(n, 2 * steps * n), powers[steps]
+
+
+def run_sums(g, u, steps, dt):
+    """``(runs, n, p)``: :func:`run_weights`' sum for each run of ``steps`` steps in the
+    point-first forcing ``u`` ``(2 runs steps + 1, n, p)`` (consecutive runs share their end
+    points)."""
+    runs = (u.shape[0] - 1) // (2 * steps)
+    inner = u[:-1].reshape(runs, -1, u.shape[-1])  # (runs, 2 steps n, p): a reshape, not a copy
+    return jnp.broadcast_to(g, (runs, *g.shape)) @ inner + (dt / 6.0) * u[2 * steps :: 2 * steps]
+
+
 def transition_inputs(m_mat, maps):
     """``(xs, split)`` for a ``lax.scan`` over steps whose transition ``m_mat`` is either one
     ``(n, n)`` matrix for every step (a fixed base, closed over) or ``(steps, n, n)`` (scanned
@@ -195,6 +235,17 @@ def _saves_per_block(n_saves, most):
     most = max(1, min(n_saves, most))
     divisor = max(d for d in range(1, most + 1) if n_saves % d == 0)
     return divisor if 4 * divisor >= most else most
+
+
+def run_lengths(save_every, max_steps=MAX_BLOCK_STEPS) -> tuple:
+    """The lengths, in steps, of the runs at whose ends :func:`scan_grid`'s blocks need the
+    state: ``n_steps // max(len(keep), 1)`` of every ``block`` call, a save interval or the
+    parts a longer one is split into."""
+    if save_every <= max_steps:
+        return (save_every,)
+    sub_steps = _saves_per_block(save_every, max_steps)
+    rest = save_every % sub_steps
+    return (sub_steps, rest) if rest else (sub_steps,)
 
 
 def scan_grid(block, carry0, n_saves, save_every, save, max_steps=MAX_BLOCK_STEPS):

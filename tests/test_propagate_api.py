@@ -12,8 +12,8 @@ from rotopt.coefficients import DETERMINISTIC
 from rotopt.error_dynamics import error_matrix, noise_input_matrix
 from rotopt.expected_error import NOISE_TERMS, _covariance
 from rotopt.imu import from_vector, to_vector
-from rotopt.integrate import rk4_step
-from rotopt.kinematics import step_kinematics
+from rotopt.integrate import rk4_affine, rk4_step, run_sums, run_weights, transition_powers
+from rotopt.kinematics import stages, step_kinematics
 from rotopt.propagator import _propagate
 
 M = motion.Stationary(lat_deg=58.0)
@@ -464,6 +464,50 @@ def test_the_fixed_base_path_gives_the_general_path_numbers():
     scale[scale == 0.0] = 1.0  # the height error, held
     np.testing.assert_allclose(np.asarray(fixed.state) / scale, np.asarray(general.state) / scale, atol=1e-11)
     np.testing.assert_allclose(fixed.horizontal_error_m, general.horizontal_error_m, rtol=1e-11, atol=1e-9)
+
+
+def test_run_weights_give_the_stepwise_recursion():
+    """A run of s RK4 steps with one transition M, as M^s and one weighted sum over the run's
+    points, against x <- M x + m stepped (rk4_affine's m from the stages), on a random system."""
+    rng = np.random.default_rng(7)
+    n, p, steps, runs, dt = 9, 4, 7, 3, 0.5
+    f = jnp.broadcast_to(jnp.asarray(0.2 * rng.normal(size=(n, n))), (3, n, n))
+    u = jnp.asarray(rng.normal(size=(2 * steps * runs + 1, n, p)))
+    m_mat, m_steps = rk4_affine(f, stages(u), dt)
+    np.testing.assert_allclose(transition_powers(m_mat, 6)[5], np.linalg.matrix_power(np.asarray(m_mat), 5),
+                               rtol=1e-13)  # fmt: skip
+    g, m_run = run_weights(m_mat, f, dt, steps)
+    np.testing.assert_allclose(m_run, np.linalg.matrix_power(np.asarray(m_mat), steps), rtol=1e-13)
+    sums = run_sums(g, u, steps, dt)
+    assert sums.shape == (runs, n, p)
+    for r in range(runs):
+        x = np.zeros((n, p))
+        for k in range(steps):
+            x = np.asarray(m_mat) @ x + np.asarray(m_steps[r * steps + k])
+        np.testing.assert_allclose(sums[r], x, rtol=0.0, atol=1e-13 * np.abs(x).max())
+
+
+@pytest.mark.parametrize(
+    "save_dt_s, block_steps, terms",
+    [(60.0, 1024, True), (300.0, 200, False), (900.0, 200, True)],  # runs of 30 and 150 steps; 450 split
+)
+def test_the_fixed_base_covariance_gives_the_general_path_numbers(save_dt_s, block_steps, terms):
+    """On a fixed base the covariance moves the sensitivities a whole save interval at once
+    (M^s and one weighted sum over its points, rotopt.integrate.run_weights); the general path
+    steps them with the noise channels. Blocks of several intervals, of one, and an interval
+    split across blocks; 1 h at 2 s, with and without the budget's terms."""
+    moving = _TimeVaryingStationary(lat_deg=58.0)
+    prior = rotopt.imu.grade("navigation")
+    kw = dict(duration_s=3600.0, dt_s=2.0, save_dt_s=save_dt_s, block_steps=block_steps, terms=terms)
+    law = laws.get("2axis-8pos", dwell_s=60.0)
+    fixed = rotopt.covariance(law, prior, M, **kw)
+    general = rotopt.covariance(law, prior, moving, **kw)
+    assert float(general.horizontal_rms_m[-1]) > 1.0
+    np.testing.assert_allclose(fixed.horizontal_rms_m, general.horizontal_rms_m, rtol=1e-11, atol=1e-9)
+    np.testing.assert_allclose(fixed.attitude_std_rad, general.attitude_std_rad, rtol=1e-11, atol=1e-15)
+    assert fixed.term_horizontal_rms_m.keys() == general.term_horizontal_rms_m.keys()
+    for term, series in general.term_horizontal_rms_m.items():
+        np.testing.assert_allclose(fixed.term_horizontal_rms_m[term], series, rtol=1e-10, atol=1e-9)
 
 
 def test_a_prior_without_rate_random_walk_skips_its_channel_with_the_same_numbers():
