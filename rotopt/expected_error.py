@@ -121,27 +121,81 @@ def _bias_transition(f, b, decay, dt):
 def _step(c, step):
     """The covariance state ``c = (S, P_w, p_gm[, p_rw])`` after one step (the rate random walk
     channel only where the prior has one; each bias channel ``p = (P_xx, P_xb, p_bb)``; ``P_w``
-    ``None`` where the white noise runs in the Gauss-Markov channel, its forcing ``Q_w`` too;
-    ``S`` ``None`` where the sensitivities advance a run of steps at once, on a fixed base, and
-    their forcing ``m`` too)."""
+    ``None`` where the white noise runs in the Gauss-Markov channel, its forcing ``Q_w`` too)."""
     sens, p_white, *p_bias = c
     mn, mc, qw, *bias = step
-    n = mn.shape[-1]
-    own = [a for a in (sens, p_white) if a is not None]
-    blocks = own + [a for pb in p_bias for a in pb[:2]]
-    left = mn @ jnp.concatenate(blocks, axis=1)
-    chunks = jnp.split(left, np.cumsum([a.shape[1] for a in blocks])[:-1], axis=1)
-    m_own, m_bias = chunks[: len(own)], chunks[len(own) :]
-    sens = None if sens is None else m_own.pop(0) + mc
-    squares = jnp.concatenate([*m_own, *m_bias[0::2]], axis=0) @ mn.T
+    n, p = mn.shape[-1], sens.shape[1]
+    white = () if p_white is None else (p_white,)
+    left = mn @ jnp.concatenate([sens, *white, *(a for pb in p_bias for a in pb[:2])], axis=1)
+    chunks = jnp.split(left, np.cumsum([p, n][: 1 + len(white)] + [n, 6] * len(p_bias))[:-1], axis=1)
+    sens, m_white, m_bias = chunks[0] + mc, chunks[1 : 1 + len(white)], chunks[1 + len(white) :]
+    squares = jnp.concatenate([*m_white, *m_bias[0::2]], axis=0) @ mn.T
     out = [sens, None if p_white is None else 0.5 * (squares[:n] + squares[:n].T) + qw]
     channels = zip(p_bias, m_bias[1::2], bias, strict=True)
-    for i, ((_, _, bb), m_xb, (x, d, q_xx, q_xb, q_bb)) in enumerate(channels, start=len(m_own)):
+    for i, ((_, _, bb), m_xb, (x, d, q_xx, q_xb, q_bb)) in enumerate(channels, start=len(white)):
         z_xt = (2.0 * m_xb + scale_columns(x, bb)) @ x.T  # 2 Z X^T: xx + xx^T below halves it
         xx = squares[n * i : n * (i + 1)] + z_xt
         xb = scale_columns(m_xb + scale_columns(x, bb), d)
         out.append((0.5 * (xx + xx.T) + q_xx, xb + q_xb, d**2 * bb + q_bb))
     return tuple(out)
+
+
+# --- a run of steps as a map, on a fixed base -------------------------------------------------------
+# Where every step has the same ``M`` (a fixed base), ``s`` steps compose into one map whose
+# forcing does not depend on the state, so the forcing of every run of a block is computed at
+# once (vectorized: products over the steps, sums over them as matrix products) and only the
+# runs' ends are sequential. With ``A_i = M^(s-1-i)`` and the bias columns' suffix sums
+# ``Y_i = sum_(j >= i) A_j X_j diag(d)^(j-i)`` (``Y_i = A_i X_i + Y_(i+1) diag(d)``: a reverse
+# scan of one ``(9, 6)`` update a step; an associative scan ran as fast and compiled 2-5 s
+# longer), the run's transition is ``[[M^s, Y_0], [0, diag(d)^s]]``
+# and its forcing ``sum_i Phi_i Q_i Phi_i^T`` with ``Phi_i = [[A_i, Y_(i+1)], [0, diag(d)^(s-1-i)]]``:
+# the same sums as :func:`_step` stepped ``s`` times, reassociated.
+
+
+def _run_forcing(a_pow, maps):
+    """The state-independent part of a run of ``s`` steps of the noise channels: ``a_pow``
+    ``(s, 9, 9)`` is ``M^(s-1-i)``, ``maps`` the run's ``(Q_w, gm[, rw])`` of :func:`_step`
+    (``(s, ...)``; ``Q_w`` may be ``None``). Returns ``(W, (Y_0, XX, XB, BB), ...)``: the white
+    channel's forcing and each bias channel's transition column and forcing blocks."""
+    qw, *bias = maps
+
+    def sandwich(q):  # sum_i A_i q_i A_i^T
+        return jnp.einsum("iab,icb->ac", a_pow @ q, a_pow)
+
+    white = None if qw is None else sandwich(qw)
+    out = []
+    for x, d, q_xx, q_xb, q_bb in bias:
+        d, q_bb = d[0], q_bb[0]
+        u = a_pow @ x  # (s, 9, 6)
+        # Y_i = u_i + Y_(i+1) diag(d), from the run's end back
+        _, y_all = jax.lax.scan(lambda y, u_i: (u_i + scale_columns(y, d),) * 2, jnp.zeros_like(u[0]), u,
+                                reverse=True)  # fmt: skip
+        y_next = jnp.concatenate([y_all[1:], jnp.zeros_like(y_all[:1])])  # Y_(i+1)
+        a_xb = a_pow @ q_xb
+        cross = jnp.einsum("iab,icb->ac", a_xb, y_next)
+        xx = sandwich(q_xx) + cross + cross.T + jnp.einsum("iab,icb->ac", scale_columns(y_next, q_bb), y_next)
+        tail = d[None, :] ** jnp.arange(u.shape[0] - 1, -1, -1, dtype=float)[:, None]  # d^(s-1-i), (s, 6)
+        xb = jnp.sum((a_xb + scale_columns(y_next, q_bb)) * tail[:, None, :], axis=0)
+        out.append((y_all[0], xx, xb, jnp.sum(tail**2, axis=0) * q_bb))
+    return (white, *out)
+
+
+def _run_apply(c, forcing, m_run, d_run):
+    """The noise channels ``c = (P_w, p_gm[, p_rw])`` after a run with ``forcing``
+    (:func:`_run_forcing`), ``m_run = M^s`` and each bias channel's ``d^s`` in ``d_run``."""
+    p_white, *p_bias = c
+    w, *bias = forcing
+    out = [None if p_white is None else _sym(m_run @ p_white @ m_run.T + w)]
+    for (p_xx, p_xb, bb), (y, f_xx, f_xb, f_bb), d_s in zip(p_bias, bias, d_run, strict=True):
+        m_xb = m_run @ p_xb
+        cross = m_xb @ y.T
+        xx = m_run @ p_xx @ m_run.T + cross + cross.T + scale_columns(y, bb) @ y.T + f_xx
+        out.append((_sym(xx), scale_columns(m_xb + scale_columns(y, bb), d_s) + f_xb, d_s**2 * bb + f_bb))
+    return tuple(out)
+
+
+def _sym(a):
+    return 0.5 * (a + a.T)
 
 
 def has_rate_random_walk(prior: ImuPrior) -> bool | None:
@@ -203,39 +257,47 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
             bias.append((x, jnp.broadcast_to(d, (n_steps, 6)), *qd, jnp.broadcast_to(bb, (n_steps, 6))))
         return m_nav, (b_coef if motion.fixed_base else None), (m_coef, qd_white, *bias)
 
+    def stepped(m_nav, step_inputs, runs, run):
+        """Each run of the block step by step: ``(advance, xs)``, ``advance(c, x)`` the state
+        after the run whose maps are ``x`` (``xs``: the runs' maps, stacked)."""
+        maps, split = transition_inputs(m_nav, step_inputs)
+
+        def step(c, s):
+            m_nav, rest = split(s)
+            return _step(c, (m_nav, *rest)), None
+
+        return (lambda c, x: jax.lax.scan(step, c, x)[0],
+                jax.tree.map(lambda a: a.reshape((runs, run) + a.shape[1:]), maps))  # fmt: skip
+
+    def fixed_runs(coef, step_inputs, runs, run):
+        """As :func:`stepped` on a fixed base: every run's forcing at once, the runs' ends in turn."""
+        g, powers = weights[run]
+        m_run, a_pow = powers[run], powers[run - 1 :: -1]
+        noise_maps = jax.tree.map(lambda a: a.reshape((runs, run) + a.shape[1:]), step_inputs[1:])
+        forcing = jax.vmap(lambda m: _run_forcing(a_pow, m))(noise_maps)
+        d_run = tuple(channel[1][0] ** run for channel in step_inputs[2:])
+
+        def advance(c, x):
+            (sens, *noise_c), (increment, f) = c, x
+            return (m_run @ sens + increment, *_run_apply(tuple(noise_c), f, m_run, d_run))
+
+        return advance, (run_sums(g, coef, run, dt), forcing)
+
     def block(carry, k0, n_steps, keep):
         pos, *c = carry
         kin, pos_after = grid_kinematics(motion, law, pos, k0, n_steps, dt)
         m_nav, coef, step_inputs = step_maps(kin)
-        maps, split = transition_inputs(m_nav, step_inputs)  # fixed base: one transition, not scanned
-        # Blocks hold whole save intervals (``keep``: the last step of each) or part of one; the
-        # state is saved at the end of each interval only. On a fixed base the sensitivities
-        # advance by a whole interval at once, ``S <- M^s S + sum``, the sums of all intervals
-        # one product (run_sums); the noise channels step by step.
+        # Blocks hold whole save intervals (``keep``: the last step of each) or part of one (a
+        # run); the state is saved at the end of each interval only.
         runs = max(len(keep), 1)
         run = n_steps // runs
         if motion.fixed_base:
-            g, m_run = weights[run]
-            increments = run_sums(g, coef, run, dt)  # (runs, 9, p)
+            advance, xs = fixed_runs(coef, step_inputs, runs, run)
         else:
-            increments = None
-
-        def step(c, s):
-            m_nav, rest = split(s)
-            return _step(c, (m_nav, *rest))
-
-        def interval(c, maps, increment):
-            sens, *noise_c = c
-            inner = (None if motion.fixed_base else sens, *noise_c)
-            sens_after, *noise_c = jax.lax.scan(lambda c, s: (step(c, s), None), inner, maps)[0]
-            return (m_run @ sens + increment if motion.fixed_base else sens_after, *noise_c)
-
+            advance, xs = stepped(m_nav, step_inputs, runs, run)
         if not keep:
-            last = None if increments is None else increments[0]
-            return (pos_after[-1], *interval(tuple(c), maps, last)), None
-        maps = jax.tree.map(lambda a: a.reshape((runs, run) + a.shape[1:]), maps)
-        c, saved = jax.lax.scan(lambda c, m: (lambda c: (c, _saved_noise(c)))(interval(c, *m)), tuple(c),
-                                (maps, increments))  # fmt: skip
+            return (pos_after[-1], *advance(tuple(c), jax.tree.map(lambda a: a[0], xs))), None
+        c, saved = jax.lax.scan(lambda c, x: (lambda c: (c, _saved_noise(c)))(advance(c, x)), tuple(c), xs)
         return (pos_after[-1], *c), (pos_after[jnp.array(keep, dtype=int)],) + saved
 
     def _saved_noise(c):

@@ -121,7 +121,7 @@ def transition_powers(m_mat, count):
 
 
 def run_weights(m_mat, f_stages, dt, steps):
-    """``(G, M^steps)``: ``steps`` RK4 steps of ``x' = F x + u`` with one transition ``M`` for
+    """``(G, powers)``: ``steps`` RK4 steps of ``x' = F x + u`` with one transition ``M`` for
     every step (a fixed base) as one linear map of the forcing at their ``2 steps + 1`` points.
 
     The recursion ``x_{k+1} = M x_k + m_k`` (:func:`rk4_affine`'s ``m_k = dt/6 (W0 u_{2k} + W1
@@ -131,14 +131,15 @@ def run_weights(m_mat, f_stages, dt, steps):
     1``; the first point only the former) and point ``2k + 1`` weighs ``dt/6 M^(steps-1-k) W1``.
     ``G`` is ``(n, 2 steps n)``, the points' weights side by side, so that the sum over a run of
     point-first forcings ``(2 steps, n, p)`` is one matrix product; the same sum as the recursion,
-    reassociated (equal to rounding). ``f_stages``: ``(3, n, n)``, the system at the stages."""
+    reassociated (equal to rounding). ``powers``: ``(steps + 1, n, n)``, ``M^0 .. M^steps``.
+    ``f_stages``: ``(3, n, n)``, the system at the stages."""
     w0, w1 = rk4_weights(f_stages, dt)
     powers = transition_powers(m_mat, steps + 1)
     before_end = powers[steps - 1 :: -1]  # M^(steps-1-k), k = 0 .. steps-1
     even = (before_end @ w0).at[1:].add(before_end[:-1])
     g = (dt / 6.0) * jnp.stack([even, before_end @ w1], axis=1)  # (steps, 2, n, n): points 2k, 2k+1
     n = m_mat.shape[-1]
-    return jnp.moveaxis(g.reshape(2 * steps, n, n), 1, 0).reshape(n, 2 * steps * n), powers[steps]
+    return jnp.moveaxis(g.reshape(2 * steps, n, n), 1, 0).reshape(n, 2 * steps * n), powers
 
 
 def run_sums(g, u, steps, dt):

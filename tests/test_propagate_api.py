@@ -476,8 +476,8 @@ def test_run_weights_give_the_stepwise_recursion():
     m_mat, m_steps = rk4_affine(f, stages(u), dt)
     np.testing.assert_allclose(transition_powers(m_mat, 6)[5], np.linalg.matrix_power(np.asarray(m_mat), 5),
                                rtol=1e-13)  # fmt: skip
-    g, m_run = run_weights(m_mat, f, dt, steps)
-    np.testing.assert_allclose(m_run, np.linalg.matrix_power(np.asarray(m_mat), steps), rtol=1e-13)
+    g, powers = run_weights(m_mat, f, dt, steps)
+    np.testing.assert_allclose(powers[steps], np.linalg.matrix_power(np.asarray(m_mat), steps), rtol=1e-13)
     sums = run_sums(g, u, steps, dt)
     assert sums.shape == (runs, n, p)
     for r in range(runs):
@@ -492,10 +492,12 @@ def test_run_weights_give_the_stepwise_recursion():
     [(60.0, 1024, True), (300.0, 200, False), (900.0, 200, True)],  # runs of 30 and 150 steps; 450 split
 )
 def test_the_fixed_base_covariance_gives_the_general_path_numbers(save_dt_s, block_steps, terms):
-    """On a fixed base the covariance moves the sensitivities a whole save interval at once
-    (M^s and one weighted sum over its points, rotopt.integrate.run_weights); the general path
-    steps them with the noise channels. Blocks of several intervals, of one, and an interval
-    split across blocks; 1 h at 2 s, with and without the budget's terms."""
+    """On a fixed base the covariance moves every channel a whole save interval at once: the
+    sensitivities by M^s and one weighted sum over its points (rotopt.integrate.run_weights),
+    the noise channels by the interval's composed map (expected_error._run_forcing); the general
+    path steps them all. Blocks of several intervals, of one, and an interval split across
+    blocks; 1 h at 2 s, with and without the budget's terms (the white noise in its own channel
+    and in the Gauss-Markov one)."""
     moving = _TimeVaryingStationary(lat_deg=58.0)
     prior = rotopt.imu.grade("navigation")
     kw = dict(duration_s=3600.0, dt_s=2.0, save_dt_s=save_dt_s, block_steps=block_steps, terms=terms)
