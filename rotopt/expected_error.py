@@ -291,8 +291,11 @@ def _covariance(law, std, motion, dt, n_saves, save_every, vertical, with_terms,
         # run); the state is saved at the end of each interval only.
         runs = max(len(keep), 1)
         run = n_steps // runs
-        if motion.fixed_base:
+        if motion.fixed_base and run > 1:
             advance, xs = fixed_runs(coef, step_inputs, runs, run)
+        elif motion.fixed_base:  # runs of one step (saves at every step): stepped, faster by a seventh
+            g, _ = weights[1]
+            advance, xs = stepped(m_nav, (run_sums(g, coef, 1, dt), *step_inputs[1:]), runs, run)
         else:
             advance, xs = stepped(m_nav, step_inputs, runs, run)
         if not keep:

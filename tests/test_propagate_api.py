@@ -489,13 +489,15 @@ def test_run_weights_give_the_stepwise_recursion():
 
 @pytest.mark.parametrize(
     "save_dt_s, block_steps, terms",
-    [(60.0, 1024, True), (300.0, 200, False), (900.0, 200, True)],  # runs of 30 and 150 steps; 450 split
+    # runs of 1, 30 and 150 steps; 450 split across blocks
+    [(2.0, 1024, False), (60.0, 1024, True), (300.0, 200, False), (900.0, 200, True)],
 )
 def test_the_fixed_base_covariance_gives_the_general_path_numbers(save_dt_s, block_steps, terms):
     """On a fixed base the covariance moves every channel a whole save interval at once: the
     sensitivities by M^s and one weighted sum over its points (rotopt.integrate.run_weights),
     the noise channels by the interval's composed map (expected_error._run_forcing); the general
-    path steps them all. Blocks of several intervals, of one, and an interval split across
+    path steps them all. Saves at every step (stepped there too, with the weighted sums as the
+    steps' forcing), blocks of several intervals, of one, and an interval split across
     blocks; 1 h at 2 s, with and without the budget's terms (the white noise in its own channel
     and in the Gauss-Markov one)."""
     moving = _TimeVaryingStationary(lat_deg=58.0)
