@@ -47,7 +47,14 @@ from rotopt import earth, states
 from rotopt.coefficients import DETERMINISTIC, component_labels, size
 from rotopt.error_dynamics import error_matrix, forcing_matrix, noise_input_matrix
 from rotopt.imu import ImuErrors, ImuPrior, to_vector
-from rotopt.integrate import MAX_BLOCK_STEPS, rk4_affine, rk4_lyapunov_forcing_blocks, scan_grid, time_grid
+from rotopt.integrate import (
+    MAX_BLOCK_STEPS,
+    rk4_affine,
+    rk4_lyapunov_forcing,
+    rk4_lyapunov_forcing_blocks,
+    scan_grid,
+    time_grid,
+)
 from rotopt.kinematics import grid_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
 from rotopt.laws.sampled import engine_law
@@ -235,6 +242,11 @@ class CalibrationModel(eqx.Module):
         vertical: ``"free"`` (default: the reference gives height too, and accelerometer
             scale factors of level or vertical axes show only in the vertical channel) or
             ``"held"`` (height from outside, as in :func:`rotopt.propagate`); static.
+        coefficient_walk: whether a calibrated coefficient has process noise (the prior's rate
+            random walk on a calibrated bias); static, decided from the prior at construction.
+            Without it the prediction's noise forcing has no coefficient part, and its RK4
+            stages run on the navigation block alone (every built-in grade: the filter's
+            channel runs in about half the time).
     """
 
     law: AbstractRotationLaw
@@ -244,6 +256,7 @@ class CalibrationModel(eqx.Module):
     reference: AbstractReference
     nav_std: Float[Array, "9"]
     vertical: str = eqx.field(static=True)
+    coefficient_walk: bool = eqx.field(static=True)
 
     def __init__(
         self,
@@ -285,6 +298,7 @@ class CalibrationModel(eqx.Module):
         self.law, self.motion, self.prior, self.reference = law, motion, prior, reference
         self.nav_std = jnp.asarray(nav_std)
         self.vertical = vertical
+        self.coefficient_walk = bool(np.any(np.asarray(self.coefficient_noise())))
 
     # --- layout ---------------------------------------------------------------------------
     @property
@@ -438,10 +452,14 @@ def _nav_first(model):
     return np.concatenate(blocks + coefs), n_nav * len(model.laws)
 
 
-def _step_maps(f, g, q_nav, q_c, dt):
+def _step_maps(f, g, q_nav, q_c, dt, walk=True):
     """One RK4 step as blocks: ``(M, X)`` of the transition and ``(xx, xc)`` of ``Q_d`` (its
-    coefficient block is ``dt * q_c``). Stage arrays ``(..., 3, ., .)``; ``q_c`` ``(n_c,)``."""
+    coefficient block is ``dt * q_c``). Stage arrays ``(..., 3, ., .)``; ``q_c`` ``(n_c,)``.
+    ``walk=False`` (static) where ``q_c`` is zero: ``xc`` is then zero and ``xx`` the RK4
+    forcing of ``Q_nav`` alone (the same arithmetic without its zero terms)."""
     m, x = rk4_affine(f, g, dt)
+    if not walk:
+        return (m, x), (rk4_lyapunov_forcing(f, q_nav, dt), jnp.zeros_like(x))
     xx, xc, _ = rk4_lyapunov_forcing_blocks(f, g, jnp.zeros_like(q_c), q_c, dt, q_nav)
     return (m, x), (xx, xc)
 
@@ -468,9 +486,13 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
         kin, pos_after = grid_kinematics(model.motion, engine_law(law), pos, k0 * steps, n_steps, dt)
         kins.append(kin)
     f, g, q_nav = stages(jax.vmap(lambda *ks: model.system_blocks(ks))(*kins))
+    if model.motion.fixed_base:  # F the same at every point: once, and one RK4 transition
+        f = model.system_blocks(tuple(jax.tree.map(lambda a: a[0], k) for k in kins))[0]
+        f = jnp.broadcast_to(f, (3, *f.shape))  # the per-point F above is then unused
     n_nav = f.shape[-1]
     q_c = model.scaled_coefficient_noise()
-    trans, qd = _step_maps(f, g, q_nav, q_c, dt)
+    (m, x), qd = _step_maps(f, g, q_nav, q_c, dt, model.coefficient_walk)
+    trans = (jnp.broadcast_to(m, x.shape[:1] + m.shape[-2:]), x)  # a fixed base's one M, per step
     per_interval = jax.tree.map(lambda t: t.reshape((n_intervals, steps) + t.shape[1:]), (trans, qd))
     n_c = q_c.shape[0]
 
@@ -523,6 +545,15 @@ class FilterResult(eqx.Module):
 
 
 def _grid(model, duration_s, dt_s, save_dt_s):
+    try:  # a prior swapped in after construction (eqx.tree_at) must not leave a stale flag
+        walk = bool(np.any(np.asarray(model.coefficient_noise())))
+    except jax.errors.TracerArrayConversionError:
+        walk = model.coefficient_walk  # traced values: the flag set while they were concrete
+    if walk != model.coefficient_walk:
+        raise ValueError(
+            "model: its prior's rate random walk was changed after construction (coefficient_walk "
+            f"{model.coefficient_walk}); build a new CalibrationModel"
+        )
     interval = model.reference.interval_s
     save_dt_s = interval if save_dt_s is None else save_dt_s
     if not (math.isfinite(dt_s) and dt_s > 0.0):

@@ -306,3 +306,47 @@ def test_system_blocks_are_the_non_zero_blocks_of_the_system_navigation_first():
     assert np.count_nonzero(q_c) == 12  # both SINS's gyro and accelerometer bias walks
     np.testing.assert_allclose(np.diag(q[n_nav:, n_nav:]), q_c, rtol=1e-14, atol=0.0)
     assert np.count_nonzero(q[n_nav:, n_nav:] - np.diag(np.diag(q[n_nav:, n_nav:]))) == 0
+
+
+def test_a_prior_without_coefficient_walk_skips_its_noise_with_the_same_numbers():
+    """Without a rate random walk on a calibrated bias (every built-in grade) the prediction's
+    noise forcing is the navigation block's alone (coefficient_walk False); the full blocks'
+    arithmetic, forced on the same model, gives the same sigma_k. A prior with a walk keeps the
+    full path, and one swapped in after construction is refused."""
+    import copy
+
+    model = CalibrationModel(laws.get("2axis-calib"), BASE, NAV, reference=FixedSite(interval_s=10.0),
+                             vertical="held")  # fmt: skip
+    assert model.coefficient_walk is False
+    full = copy.copy(model)
+    object.__setattr__(full, "coefficient_walk", True)
+    n_saves, save_every, steps = kalman._grid(model, 3600.0, 2.0, 600.0)
+    skipped = kalman._run(model, None, 2.0, n_saves, save_every, steps)
+    stepped = kalman._run(full, None, 2.0, n_saves, save_every, steps)
+    assert float(jnp.min(skipped.sigma_ratio)) < 0.5  # something was calibrated
+    np.testing.assert_allclose(skipped.sigma_ratio, stepped.sigma_ratio, rtol=1e-12, atol=0.0)
+    std = eqx.tree_at(lambda e: e.gyro_rrw_rps_per_sqrts, NAV.std, jnp.array([1e-9, 2e-9, 3e-9]))
+    walked = CalibrationModel(laws.get("2axis-calib"), BASE, ImuPrior(name="rrw", std=std), vertical="held")
+    assert walked.coefficient_walk is True
+    stale = eqx.tree_at(lambda m: m.prior, model, ImuPrior(name="rrw", std=std))
+    with pytest.raises(ValueError, match="rate random walk"):
+        kalman.covariance_channel(stale, duration_s=600.0)
+
+
+class _TimeVaryingStationary(motion.Stationary):
+    """A fixed base the filter must treat as moving: every point's own system matrix."""
+
+    fixed_base = False
+
+
+def test_the_fixed_base_prediction_gives_the_general_path_numbers():
+    """On a fixed base the prediction builds F once and one RK4 transition for every step; the
+    general path builds them at every stage point. 2 h at 2 s, measurements every 10 s."""
+    kw = dict(reference=FixedSite(interval_s=10.0), vertical="held")
+    fixed = CalibrationModel(laws.get("2axis-calib"), BASE, NAV, **kw)
+    general = CalibrationModel(laws.get("2axis-calib"), _TimeVaryingStationary(lat_deg=LAT_DEG), NAV, **kw)
+    assert BASE.fixed_base and not general.motion.fixed_base
+    a = kalman.covariance_channel(fixed, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
+    b = kalman.covariance_channel(general, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
+    assert float(jnp.min(b.sigma_ratio)) < 0.5
+    np.testing.assert_allclose(a.sigma_ratio, b.sigma_ratio, rtol=1e-11, atol=1e-14)
