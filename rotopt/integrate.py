@@ -244,9 +244,15 @@ def run_lengths(save_every, max_steps=MAX_BLOCK_STEPS) -> tuple:
     parts a longer one is split into."""
     if save_every <= max_steps:
         return (save_every,)
-    sub_steps = _saves_per_block(save_every, max_steps)
-    rest = save_every % sub_steps
+    sub_steps, _, rest = _split_interval(save_every, max_steps)
     return (sub_steps, rest) if rest else (sub_steps,)
+
+
+def _split_interval(save_every, max_steps):
+    """``(sub_steps, n_sub, rest)``: a save interval longer than a block, as ``n_sub`` blocks of
+    ``sub_steps`` steps (a divisor of the interval if one fits) and a last one of ``rest``."""
+    sub_steps = _saves_per_block(save_every, max_steps)
+    return (sub_steps, *divmod(save_every, sub_steps))
 
 
 def scan_grid(block, carry0, n_saves, save_every, save, max_steps=MAX_BLOCK_STEPS):
@@ -278,8 +284,7 @@ def scan_grid(block, carry0, n_saves, save_every, save, max_steps=MAX_BLOCK_STEP
             carry, last = block(carry, n_blocks * length, rest * save_every, keep[:rest])
             kept = jax.tree.map(lambda a, b: jnp.concatenate([a, b], axis=0), kept, last)
     else:
-        sub_steps = _saves_per_block(save_every, max_steps)  # steps per block: a divisor if one fits
-        n_sub, rest = divmod(save_every, sub_steps)
+        sub_steps, n_sub, rest = _split_interval(save_every, max_steps)
 
         @jax.checkpoint
         def sub(carry, k0):

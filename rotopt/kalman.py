@@ -298,7 +298,7 @@ class CalibrationModel(eqx.Module):
         self.law, self.motion, self.prior, self.reference = law, motion, prior, reference
         self.nav_std = jnp.asarray(nav_std)
         self.vertical = vertical
-        self.coefficient_walk = bool(np.any(np.asarray(self.coefficient_noise())))
+        self.coefficient_walk = _has_coefficient_walk(self)
 
     # --- layout ---------------------------------------------------------------------------
     @property
@@ -544,9 +544,14 @@ class FilterResult(eqx.Module):
         return self.sigma_ratio * self.prior_std[None, :]
 
 
+def _has_coefficient_walk(model) -> bool:
+    """Whether a calibrated coefficient of ``model`` has process noise (its prior concrete)."""
+    return bool(np.any(np.asarray(model.coefficient_noise())))
+
+
 def _grid(model, duration_s, dt_s, save_dt_s):
     try:  # a prior swapped in after construction (eqx.tree_at) must not leave a stale flag
-        walk = bool(np.any(np.asarray(model.coefficient_noise())))
+        walk = _has_coefficient_walk(model)
     except jax.errors.TracerArrayConversionError:
         walk = model.coefficient_walk  # traced values: the flag set while they were concrete
     if walk != model.coefficient_walk:
