@@ -52,6 +52,8 @@ from rotopt.integrate import (
     rk4_affine,
     rk4_lyapunov_forcing,
     rk4_lyapunov_forcing_blocks,
+    run_sums,
+    run_weights,
     scan_grid,
     time_grid,
 )
@@ -479,18 +481,24 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
     ``(xx, xc)`` per interval, the coefficient block of ``Q_d`` (the same for every interval),
     and the true position at each interval's end. The system matrices of all the block's steps
     are computed at once; the steps of an interval are composed into one map, vectorized over
-    the intervals."""
+    the intervals (:func:`_fixed_base_intervals` without a recursion on a fixed base)."""
     n_steps = n_intervals * steps
     kins = []
     for law in model.laws:  # a sampled law's gimbal states alone (rotopt.laws.sample)
         kin, pos_after = grid_kinematics(model.motion, engine_law(law), pos, k0 * steps, n_steps, dt)
         kins.append(kin)
-    f, g, q_nav = stages(jax.vmap(lambda *ks: model.system_blocks(ks))(*kins))
+    f_pts, g_pts, q_pts = jax.vmap(lambda *ks: model.system_blocks(ks))(*kins)  # (2 n_steps + 1, ., .)
+    q_c = model.scaled_coefficient_noise()
+    qd_cc, pos_end = jnp.diag(q_c * (steps * dt)), pos_after[steps - 1 :: steps]
     if model.motion.fixed_base:  # F the same at every point: once, and one RK4 transition
         f = model.system_blocks(tuple(jax.tree.map(lambda a: a[0], k) for k in kins))[0]
         f = jnp.broadcast_to(f, (3, *f.shape))  # the per-point F above is then unused
+        if not model.coefficient_walk:
+            return *_fixed_base_intervals(f, g_pts, q_pts, steps, dt), qd_cc, pos_end
+    else:
+        f = stages(f_pts)
+    g, q_nav = stages(g_pts), stages(q_pts)
     n_nav = f.shape[-1]
-    q_c = model.scaled_coefficient_noise()
     (m, x), qd = _step_maps(f, g, q_nav, q_c, dt, model.coefficient_walk)
     trans = (jnp.broadcast_to(m, x.shape[:1] + m.shape[-2:]), x)  # a fixed base's one M, per step
     per_interval = jax.tree.map(lambda t: t.reshape((n_intervals, steps) + t.shape[1:]), (trans, qd))
@@ -499,15 +507,36 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
     def compose(c, j):
         (m_t, x_t), q_t = c
         (m_j, x_j), qd_j = jax.tree.map(lambda t: t[:, j], per_interval)
-        qc_sofar = jnp.broadcast_to(jnp.diag(q_c * (j.astype(float) * dt)), (n_intervals, n_c, n_c))
-        xx, xc, _ = _predict_blocks((q_t[0], q_t[1], qc_sofar), (m_j, x_j), qd_j, 0.0)
+        if model.coefficient_walk:
+            qc_sofar = jnp.broadcast_to(jnp.diag(q_c * (j.astype(float) * dt)), (n_intervals, n_c, n_c))
+            xx, xc, _ = _predict_blocks((q_t[0], q_t[1], qc_sofar), (m_j, x_j), qd_j, 0.0)
+        else:  # no coefficient noise: the cross block of Q_d stays zero, and with it every term but these
+            xx, xc = m_j @ q_t[0] @ jnp.swapaxes(m_j, -1, -2) + qd_j[0], q_t[1]
         return ((m_j @ m_t, m_j @ x_t + x_j), (xx, xc)), None
 
     eye = jnp.broadcast_to(jnp.eye(n_nav), (n_intervals, n_nav, n_nav))
     zero_x = jnp.zeros((n_intervals, n_nav, n_c))
     start = ((eye, zero_x), (jnp.zeros_like(eye), zero_x))
     (trans_i, qd_i), _ = jax.lax.scan(compose, start, jnp.arange(steps))
-    return trans_i, qd_i, jnp.diag(q_c * (steps * dt)), pos_after[steps - 1 :: steps]
+    return trans_i, qd_i, qd_cc, pos_end
+
+
+def _fixed_base_intervals(f, g_pts, q_pts, steps, dt):
+    """:func:`_interval_maps`' transition and ``Q_d`` blocks on a fixed base without coefficient
+    noise, from the forcing at the points ``g_pts`` ``(2 n_steps + 1, n, c)`` and the noise
+    ``q_pts`` ``(2 n_steps + 1, n, n)``: every step has the transition ``M`` of ``f`` ``(3, n, n)``,
+    so an interval's is ``M^steps``, its ``X`` the weighted sum of the forcing
+    (:func:`rotopt.integrate.run_weights`), its ``xx`` the sum of every step's RK4 ``Q_d``
+    carried to the interval's end, ``M^(steps-1-j) Q_j M^(steps-1-j)^T``, and its ``xc`` zero:
+    the composition of the steps' maps, reassociated (equal to rounding), with no recursion."""
+    m = rk4_affine(f, None, dt)[0]
+    weights, powers = run_weights(m, f, dt, steps)
+    x = run_sums(weights, g_pts, steps, dt)  # (n_intervals, n, c)
+    n_intervals, n = x.shape[0], m.shape[-1]
+    qd = rk4_lyapunov_forcing(f, stages(q_pts), dt).reshape(n_intervals, steps, n, n)
+    carry = powers[steps - 1 :: -1]  # M^(steps-1-j), j = 0 .. steps-1
+    xx = jnp.einsum("jab,ijbc,jdc->iad", carry, qd, carry)
+    return (jnp.broadcast_to(powers[steps], (n_intervals, n, n)), x), (xx, jnp.zeros_like(x))
 
 
 def _update(h, x, p, z):

@@ -341,12 +341,26 @@ class _TimeVaryingStationary(motion.Stationary):
 
 def test_the_fixed_base_prediction_gives_the_general_path_numbers():
     """On a fixed base the prediction builds F once and one RK4 transition for every step; the
-    general path builds them at every stage point. 2 h at 2 s, measurements every 10 s."""
+    general path builds them at every stage point and composes an interval's steps one by one
+    (the fixed base sums them, :func:`rotopt.kalman._fixed_base_intervals`). 2 h at 2 s,
+    measurements every 10 s; white noise unequal on the sensor axes and a hundred times the
+    navigation grade's, so that every step's noise forcing differs as the IMU turns and weighs
+    in sigma_k."""
     kw = dict(reference=FixedSite(interval_s=10.0), vertical="held")
-    fixed = CalibrationModel(laws.get("2axis-calib"), BASE, NAV, **kw)
-    general = CalibrationModel(laws.get("2axis-calib"), _TimeVaryingStationary(lat_deg=LAT_DEG), NAV, **kw)
-    assert BASE.fixed_base and not general.motion.fixed_base
-    a = kalman.covariance_channel(fixed, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
-    b = kalman.covariance_channel(general, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
-    assert float(jnp.min(b.sigma_ratio)) < 0.5
-    np.testing.assert_allclose(a.sigma_ratio, b.sigma_ratio, rtol=1e-11, atol=1e-14)
+    std, unequal = NAV.std, 100.0 * jnp.array([1.0, 2.0, 4.0])
+    white = eqx.tree_at(lambda e: (e.gyro_arw_rad_per_sqrts, e.accel_vrw_mps_per_sqrts), std,
+                        (unequal * std.gyro_arw_rad_per_sqrts, unequal * std.accel_vrw_mps_per_sqrts))
+    noisy = ImuPrior(name="anisotropic", std=white)
+    results = {}
+    for prior in (NAV, noisy):
+        fixed = CalibrationModel(laws.get("2axis-calib"), BASE, prior, **kw)
+        moving = _TimeVaryingStationary(lat_deg=LAT_DEG)
+        general = CalibrationModel(laws.get("2axis-calib"), moving, prior, **kw)
+        assert BASE.fixed_base and not general.motion.fixed_base and not fixed.coefficient_walk
+        a = kalman.covariance_channel(fixed, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
+        b = kalman.covariance_channel(general, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
+        assert float(jnp.min(b.sigma_ratio)) < 0.5
+        np.testing.assert_allclose(a.sigma_ratio, b.sigma_ratio, rtol=1e-11, atol=1e-14)
+        results[prior.name] = b.sigma_ratio
+    # the noise is felt: sigma_k of the noisy prior stands well apart from the navigation grade's
+    assert float(jnp.max(jnp.abs(results["anisotropic"] / results[NAV.name] - 1.0))) > 1e-3
