@@ -26,10 +26,11 @@ next to a position of 1e3 m), and measurements are whitened by the reference noi
 measurements ``P~`` follows ``dP/dt = A P + P A^T + Q`` and the state ``dx/dt = A x``, by RK4
 steps written as maps (``x <- Phi x``, ``P <- Phi P Phi^T + Q_d``, fourth order, see
 :mod:`rotopt.integrate`) and composed into one map per measurement interval, computed for a
-block of intervals at once; measurements are applied in Joseph form
-``P = (I-KH) P (I-KH)^T + K K^T``, symmetrized. ``sqrt(diag P~)`` is then directly the review's
-``sigma_k = sqrt(P_k/P_0)`` (eq 14). Everything is one jit-compiled, checkpointed scan over
-blocks, differentiable in the laws' parameters.
+block of intervals at once; measurements are applied on the blocks of ``P`` as
+``P - K S K^T``, with ``S`` factored by Cholesky, symmetrized (:func:`_update`).
+``sqrt(diag P~)`` is then directly the review's ``sigma_k = sqrt(P_k/P_0)`` (eq 14).
+Everything is one jit-compiled, checkpointed scan over blocks, differentiable in the laws'
+parameters.
 """
 
 import abc
@@ -539,13 +540,28 @@ def _fixed_base_intervals(f, g_pts, q_pts, steps, dt):
     return (jnp.broadcast_to(powers[steps], (n_intervals, n, n)), x), (xx, jnp.zeros_like(x))
 
 
-def _update(h, x, p, z):
-    """Joseph-form update with whitened measurement ``z`` (unit noise)."""
-    s = h @ p @ h.T + jnp.eye(h.shape[0])
-    k = jnp.linalg.solve(s, h @ p).T
-    i_kh = jnp.eye(p.shape[0]) - k @ h
-    p = i_kh @ p @ i_kh.T + k @ k.T
-    return x + k @ (z - h @ x), 0.5 * (p + p.T)
+def _update(h, p, x=None, z=None):
+    """The measurement update of whitened ``z`` (unit noise) on the blocks ``p = (xx, xc, cc)``
+    of ``P`` (:func:`_nav_first`'s order), ``H = [h, 0]`` (``h`` ``(m, n_nav)``: measurements see
+    the navigation errors alone): ``P - K S K^T = P - U^T U`` with ``U = L^-1 H P`` and ``S = H P
+    H^T + I = L L^T`` (Cholesky), the diagonal blocks symmetrized. ``x`` ``(n,)``: the estimate,
+    ``x + U^T L^-1 (z - H x)``; without it (the covariance channel) only ``p`` is returned."""
+    xx, xc, cc = p
+    hx, hc = h @ xx, h @ xc
+    chol = jnp.linalg.cholesky(hx @ h.T + jnp.eye(h.shape[0]))
+    u_x, u_c = (jax.scipy.linalg.solve_triangular(chol, a, lower=True) for a in (hx, hc))
+    xx, cc = xx - u_x.T @ u_x, cc - u_c.T @ u_c
+    p = (0.5 * (xx + xx.T), xc - u_x.T @ u_c, 0.5 * (cc + cc.T))
+    if x is None:
+        return p
+    w = jax.scipy.linalg.solve_triangular(chol, z - h @ x[: h.shape[1]], lower=True)
+    return x + jnp.concatenate([u_x.T @ w, u_c.T @ w]), p
+
+
+def _full(p):
+    """``P`` ``(n, n)`` from its blocks ``(xx, xc, cc)``."""
+    xx, xc, cc = p
+    return jnp.block([[xx, xc], [xc.T, cc]])
 
 
 class FilterResult(eqx.Module):
@@ -608,30 +624,34 @@ def _run(model, z, dt, n_saves, save_every, steps):
     def block(carry, k0, n_intervals, keep):
         pos, x, p = carry
         trans, qd, qd_cc, pos_end = _interval_maps(model, pos, k0, n_intervals, steps, dt)
-        zs = None if z is None else jax.lax.dynamic_slice_in_dim(z, k0, n_intervals)
+        # every interval's H at once; its coefficients' columns are zero (measurements see navigation errors)
+        h = jax.vmap(model.measurement_matrix)(pos_end)[:, :, perm[:n_nav]]
+        if z is not None:  # whitened
+            zs = jax.lax.dynamic_slice_in_dim(z, k0, n_intervals) / model.measurement_std()[None]
 
         def interval(c, j):
             x, p = c
             (m, xc), qd_j = (trans[0][j], trans[1][j]), (qd[0][j], qd[1][j])
+            p = _predict_blocks(p, (m, xc), qd_j, qd_cc)
+            if z is None:  # the covariance channel: no data, the estimate stays zero
+                p = _update(h[j], p)
+                return (x, p), p
             x = jnp.concatenate([m @ x[:n_nav] + xc @ x[n_nav:], x[n_nav:]])
-            xx, pxc, cc = _predict_blocks((p[:n_nav, :n_nav], p[:n_nav, n_nav:], p[n_nav:, n_nav:]),
-                                          (m, xc), qd_j, qd_cc)  # fmt: skip
-            p = jnp.block([[xx, pxc], [pxc.T, cc]])
-            h = model.measurement_matrix(pos_end[j])[:, perm]
-            zk = h @ x if zs is None else zs[j] / model.measurement_std()
-            x, p = _update(h, x, 0.5 * (p + p.T), zk)
+            x, p = _update(h[j], p, x, zs[j])
             return (x, p), (x, p)
 
-        (x, p), (xs, ps) = jax.lax.scan(interval, (x, p), jnp.arange(n_intervals))
+        (x, p), kept = jax.lax.scan(interval, (x, p), jnp.arange(n_intervals))
+        xs, ps = (jnp.broadcast_to(x, (n_intervals, n)), kept) if z is None else kept
         idx = jnp.array(keep, dtype=int)
-        return (pos_end[-1], x, p), jax.vmap(save)((None, xs[idx], ps[idx]))
+        return (pos_end[-1], x, p), jax.vmap(save)((None, xs[idx], jax.tree.map(lambda a: a[idx], ps)))
 
     def save(carry):
         _, x, p = carry
-        sig = jnp.sqrt(jnp.diagonal(p))
-        return x[unperm], sig[unperm], jnp.linalg.eigvalsh(jax.lax.stop_gradient(p))[0]
+        sig = jnp.sqrt(jnp.concatenate([jnp.diagonal(p[0]), jnp.diagonal(p[2])]))
+        return x[unperm], sig[unperm], jnp.linalg.eigvalsh(jax.lax.stop_gradient(_full(p)))[0]
 
-    carry0 = (model.motion.initial_position, jnp.zeros(n), jnp.eye(n))
+    p0 = (jnp.eye(n_nav), jnp.zeros((n_nav, n - n_nav)), jnp.eye(n - n_nav))
+    carry0 = (model.motion.initial_position, jnp.zeros(n), p0)
     max_intervals = max(1, MAX_BLOCK_STEPS // steps)
     (x, sig, lam), _ = scan_grid(block, carry0, n_saves, save_every, save, max_steps=max_intervals)
     # The result inside the compiled call: op by op, its arithmetic compiled a kernel per

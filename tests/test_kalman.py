@@ -72,6 +72,66 @@ def test_stationary_east_gyro_bias_matches_its_unobservable_direction():
     assert _sigma(r, "gyro_bias_rps[y]")[-1] < 0.2
 
 
+def _dense_filter_sigma(model, duration_s, dt):
+    """sigma_k after every measurement, written the plain way: the full scaled ``A~``, ``Q~``
+    (:meth:`CalibrationModel.system`) at every RK4 stage point, RK4 on ``dP/dt = A P + P A^T + Q``
+    itself between measurements (no maps, no blocks, no reordering), and the textbook Joseph
+    update ``(I - K H) P (I - K H)^T + K R K^T`` with the dense ``H`` and unit ``R``."""
+    from rotopt.kinematics import grid_kinematics
+
+    steps = round(model.reference.interval_s / dt)
+    n_steps = round(duration_s / dt)
+    kins, pos = [], None
+    for law in model.laws:
+        kin, pos = grid_kinematics(model.motion, law, model.motion.initial_position, 0, n_steps, dt)
+        kins.append(kin)
+    a, q = jax.vmap(lambda *ks: model.system(ks))(*kins)  # (2 n_steps + 1, n, n)
+
+    def rhs(p, i):
+        return a[i] @ p + p @ a[i].T + q[i]
+
+    def step(p, k):
+        i = 2 * k
+        k1 = rhs(p, i)
+        k2 = rhs(p + 0.5 * dt * k1, i + 1)
+        k3 = rhs(p + 0.5 * dt * k2, i + 1)
+        k4 = rhs(p + dt * k3, i + 2)
+        p = p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        h = model.measurement_matrix(pos[k])
+        gain = p @ h.T @ jnp.linalg.inv(h @ p @ h.T + jnp.eye(h.shape[0]))
+        i_kh = jnp.eye(p.shape[0]) - gain @ h
+        updated = i_kh @ p @ i_kh.T + gain @ gain.T
+        measured = (k + 1) % steps == 0
+        p = jnp.where(measured, updated, p)
+        return p, jnp.sqrt(jnp.diagonal(p))
+
+    _, sig = jax.lax.scan(jax.jit(step), jnp.eye(model.n_states), jnp.arange(n_steps))
+    return np.asarray(sig[steps - 1 :: steps])
+
+
+@pytest.mark.parametrize(
+    ("law_name", "mot", "reference", "duration_s"),
+    [
+        ("2axis-16pos", BASE, FixedSite(interval_s=10.0), 1200.0),  # a fixed base: intervals summed
+        ("1axis-continuous", motion.Ship(lat_deg=LAT_DEG, speed_kn=15.0, course_deg=30.0),
+         Gnss(interval_s=10.0), 1200.0),
+        ("2axis-16pos", BASE, Tandem(laws.get("1axis-4pos"), interval_s=10.0), 600.0),
+    ],
+)  # fmt: skip
+def test_the_channel_is_the_dense_filter_written_out(law_name, mot, reference, duration_s):
+    """sigma_k after every measurement (every 10 s) at 0.5 s steps against
+    :func:`_dense_filter_sigma` at 0.25 s, converged to a few 1e-6 (both discretizations are
+    fourth order; at 2 s steps they part by up to 4e-3 through the flips), on a fixed site, GNSS
+    aboard a ship and a tandem (held vertical, 56 states)."""
+    vertical = "held" if isinstance(reference, Tandem) else "free"
+    model = CalibrationModel(laws.get(law_name), mot, NAV, fields=kalman.STANDARD, reference=reference,
+                             vertical=vertical)  # fmt: skip
+    r = kalman.covariance_channel(model, duration_s=duration_s, dt_s=0.5, save_dt_s=10.0)
+    dense = _dense_filter_sigma(model, duration_s, 0.25)
+    assert float(np.min(dense)) < 0.3  # something was measured and calibrated
+    np.testing.assert_allclose(np.asarray(r.sigma_ratio[1:]), dense, rtol=1e-4, atol=0.0)
+
+
 def test_sigma_of_constant_coefficients_never_grows_and_covariance_stays_psd():
     _, r = _channel("2axis-16pos", kalman.STANDARD, hours=2.0, vertical="free")
     s = np.asarray(r.sigma_ratio)[:, -21:]
