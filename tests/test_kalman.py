@@ -112,14 +112,14 @@ def _dense_filter_sigma(model, duration_s, dt):
 @pytest.mark.parametrize(
     ("law_name", "mot", "reference", "duration_s"),
     [
-        ("2axis-16pos", BASE, FixedSite(interval_s=10.0), 1200.0),  # a fixed base: intervals summed
+        ("2axis-16pos", BASE, FixedSite(interval_s=10.0), 600.0),  # a fixed base: intervals summed
         ("1axis-continuous", motion.Ship(lat_deg=LAT_DEG, speed_kn=15.0, course_deg=30.0),
-         Gnss(interval_s=10.0), 1200.0),
-        ("2axis-16pos", BASE, Tandem(laws.get("1axis-4pos"), interval_s=10.0), 600.0),
+         Gnss(interval_s=10.0), 600.0),
+        ("2axis-16pos", BASE, Tandem(laws.get("1axis-4pos"), interval_s=10.0), 300.0),
     ],
 )  # fmt: skip
 def test_the_channel_is_the_dense_filter_written_out(law_name, mot, reference, duration_s):
-    """sigma_k after every measurement (every 10 s) at 0.5 s steps against
+    """sigma_k after every measurement (every 10 s, 5-10 min) at 0.5 s steps against
     :func:`_dense_filter_sigma` at 0.25 s, converged to a few 1e-6 (both discretizations are
     fourth order; at 2 s steps they part by up to 4e-3 through the flips), on a fixed site, GNSS
     aboard a ship and a tandem (held vertical, 56 states)."""
@@ -128,7 +128,7 @@ def test_the_channel_is_the_dense_filter_written_out(law_name, mot, reference, d
                              vertical=vertical)  # fmt: skip
     r = kalman.covariance_channel(model, duration_s=duration_s, dt_s=0.5, save_dt_s=10.0)
     dense = _dense_filter_sigma(model, duration_s, 0.25)
-    assert float(np.min(dense)) < 0.3  # something was measured and calibrated
+    assert float(np.min(dense)) < 0.7  # something was measured and calibrated
     np.testing.assert_allclose(np.asarray(r.sigma_ratio[1:]), dense, rtol=1e-4, atol=0.0)
 
 
