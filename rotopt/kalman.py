@@ -250,6 +250,10 @@ class CalibrationModel(eqx.Module):
             Without it the prediction's noise forcing has no coefficient part, and its RK4
             stages run on the navigation block alone (every built-in grade: the filter's
             channel runs in about half the time).
+        isotropic_white: whether each sensor's white noise is the same on its three axes (every
+            built-in grade); static, decided from the prior at construction. The navigation
+            errors' white noise ``C Q_s C^T`` is then the same at every instant, whatever the
+            attitude ``C``, and is built once instead of at every stage point.
     """
 
     law: AbstractRotationLaw
@@ -260,6 +264,7 @@ class CalibrationModel(eqx.Module):
     nav_std: Float[Array, "9"]
     vertical: str = eqx.field(static=True)
     coefficient_walk: bool = eqx.field(static=True)
+    isotropic_white: bool = eqx.field(static=True)
 
     def __init__(
         self,
@@ -301,7 +306,7 @@ class CalibrationModel(eqx.Module):
         self.law, self.motion, self.prior, self.reference = law, motion, prior, reference
         self.nav_std = jnp.asarray(nav_std)
         self.vertical = vertical
-        self.coefficient_walk = _has_coefficient_walk(self)
+        self.coefficient_walk, self.isotropic_white = _noise_structure(self)
 
     # --- layout ---------------------------------------------------------------------------
     @property
@@ -489,16 +494,20 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
         kin, pos_after = grid_kinematics(model.motion, engine_law(law), pos, k0 * steps, n_steps, dt)
         kins.append(kin)
     f_pts, g_pts, q_pts = jax.vmap(lambda *ks: model.system_blocks(ks))(*kins)  # (2 n_steps + 1, ., .)
+    f_0, _, q_0 = model.system_blocks(tuple(jax.tree.map(lambda a: a[0], k) for k in kins))
     q_c = model.scaled_coefficient_noise()
     qd_cc, pos_end = jnp.diag(q_c * (steps * dt)), pos_after[steps - 1 :: steps]
-    if model.motion.fixed_base:  # F the same at every point: once, and one RK4 transition
-        f = model.system_blocks(tuple(jax.tree.map(lambda a: a[0], k) for k in kins))[0]
-        f = jnp.broadcast_to(f, (3, *f.shape))  # the per-point F above is then unused
+    # Q_nav the same at every point with isotropic white noise, F on a fixed base: each built once
+    # from the first point (the per-point values above are then unused)
+    q_nav = q_0 if model.isotropic_white else q_pts
+    if model.motion.fixed_base:  # one RK4 transition for every step
+        f = jnp.broadcast_to(f_0, (3, *f_0.shape))
         if not model.coefficient_walk:
-            return *_fixed_base_intervals(f, g_pts, q_pts, steps, dt), qd_cc, pos_end
+            return *_fixed_base_intervals(f, g_pts, q_nav, steps, dt), qd_cc, pos_end
     else:
         f = stages(f_pts)
-    g, q_nav = stages(g_pts), stages(q_pts)
+    g = stages(g_pts)
+    q_nav = jnp.broadcast_to(q_0, (n_steps, 3, *q_0.shape)) if model.isotropic_white else stages(q_pts)
     n_nav = f.shape[-1]
     (m, x), qd = _step_maps(f, g, q_nav, q_c, dt, model.coefficient_walk)
     trans = (jnp.broadcast_to(m, x.shape[:1] + m.shape[-2:]), x)  # a fixed base's one M, per step
@@ -522,21 +531,27 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
     return trans_i, qd_i, qd_cc, pos_end
 
 
-def _fixed_base_intervals(f, g_pts, q_pts, steps, dt):
+def _fixed_base_intervals(f, g_pts, q, steps, dt):
     """:func:`_interval_maps`' transition and ``Q_d`` blocks on a fixed base without coefficient
-    noise, from the forcing at the points ``g_pts`` ``(2 n_steps + 1, n, c)`` and the noise
-    ``q_pts`` ``(2 n_steps + 1, n, n)``: every step has the transition ``M`` of ``f`` ``(3, n, n)``,
-    so an interval's is ``M^steps``, its ``X`` the weighted sum of the forcing
-    (:func:`rotopt.integrate.run_weights`), its ``xx`` the sum of every step's RK4 ``Q_d``
-    carried to the interval's end, ``M^(steps-1-j) Q_j M^(steps-1-j)^T``, and its ``xc`` zero:
-    the composition of the steps' maps, reassociated (equal to rounding), with no recursion."""
+    noise, from the forcing at the points ``g_pts`` ``(2 n_steps + 1, n, c)`` and the noise ``q``
+    at the points ``(2 n_steps + 1, n, n)`` or the same at every point ``(n, n)``: every step has
+    the transition ``M`` of ``f`` ``(3, n, n)``, so an interval's is ``M^steps``, its ``X`` the
+    weighted sum of the forcing (:func:`rotopt.integrate.run_weights`), its ``xx`` the sum of
+    every step's RK4 ``Q_d`` carried to the interval's end, ``M^(steps-1-j) Q_j
+    M^(steps-1-j)^T`` (one sum for every interval when ``q`` is the same everywhere), and its
+    ``xc`` zero: the composition of the steps' maps, reassociated (equal to rounding), with no
+    recursion."""
     m = rk4_affine(f, None, dt)[0]
     weights, powers = run_weights(m, f, dt, steps)
     x = run_sums(weights, g_pts, steps, dt)  # (n_intervals, n, c)
     n_intervals, n = x.shape[0], m.shape[-1]
-    qd = rk4_lyapunov_forcing(f, stages(q_pts), dt).reshape(n_intervals, steps, n, n)
     carry = powers[steps - 1 :: -1]  # M^(steps-1-j), j = 0 .. steps-1
-    xx = jnp.einsum("jab,ijbc,jdc->iad", carry, qd, carry)
+    if q.ndim == 2:
+        qd = rk4_lyapunov_forcing(f, jnp.broadcast_to(q, f.shape), dt)
+        xx = jnp.broadcast_to(jnp.einsum("jab,bc,jdc->ad", carry, qd, carry), (n_intervals, n, n))
+    else:
+        qd = rk4_lyapunov_forcing(f, stages(q), dt).reshape(n_intervals, steps, n, n)
+        xx = jnp.einsum("jab,ijbc,jdc->iad", carry, qd, carry)
     return (jnp.broadcast_to(powers[steps], (n_intervals, n, n)), x), (xx, jnp.zeros_like(x))
 
 
@@ -589,20 +604,25 @@ class FilterResult(eqx.Module):
         return self.sigma_ratio * self.prior_std[None, :]
 
 
-def _has_coefficient_walk(model) -> bool:
-    """Whether a calibrated coefficient of ``model`` has process noise (its prior concrete)."""
-    return bool(np.any(np.asarray(model.coefficient_noise())))
+def _noise_structure(model) -> tuple[bool, bool]:
+    """``(coefficient_walk, isotropic_white)`` of ``model``'s prior (its values concrete): whether
+    a calibrated coefficient has process noise, and whether each sensor's white noise is the
+    same on its three axes."""
+    white = np.asarray(model.prior.std.noise.white)
+    isotropic = bool(np.all(white[:3] == white[0]) and np.all(white[3:] == white[3]))
+    return bool(np.any(np.asarray(model.coefficient_noise()))), isotropic
 
 
 def _grid(model, duration_s, dt_s, save_dt_s):
+    flags = (model.coefficient_walk, model.isotropic_white)
     try:  # a prior swapped in after construction (eqx.tree_at) must not leave a stale flag
-        walk = _has_coefficient_walk(model)
+        now = _noise_structure(model)
     except jax.errors.TracerArrayConversionError:
-        walk = model.coefficient_walk  # traced values: the flag set while they were concrete
-    if walk != model.coefficient_walk:
+        now = flags  # traced values: the flags set while they were concrete
+    if now != flags:
         raise ValueError(
-            "model: its prior's rate random walk was changed after construction (coefficient_walk "
-            f"{model.coefficient_walk}); build a new CalibrationModel"
+            "model: its prior's rate random walk or white noise was changed after construction "
+            f"(coefficient_walk {flags[0]}, isotropic_white {flags[1]}); build a new CalibrationModel"
         )
     interval = model.reference.interval_s
     save_dt_s = interval if save_dt_s is None else save_dt_s

@@ -393,6 +393,36 @@ def test_a_prior_without_coefficient_walk_skips_its_noise_with_the_same_numbers(
         kalman.covariance_channel(stale, duration_s=600.0)
 
 
+@pytest.mark.parametrize("mot", [BASE, motion.Ship(lat_deg=LAT_DEG, speed_kn=15.0, course_deg=30.0)])
+def test_isotropic_white_noise_is_built_once_with_the_same_numbers(mot):
+    """With each sensor's white noise the same on its axes (every built-in grade,
+    isotropic_white True) the navigation noise ``C Q_s C^T`` is built once, not at every stage
+    point; forced to every point on the same model, the same sigma_k on a fixed base and a ship,
+    with the noise a hundred times the grade's so that it weighs. A prior with unequal axes
+    keeps every point, and one swapped in after construction is refused."""
+    import copy
+
+    std = eqx.tree_at(lambda e: (e.gyro_arw_rad_per_sqrts, e.accel_vrw_mps_per_sqrts), NAV.std,
+                      (100.0 * NAV.std.gyro_arw_rad_per_sqrts, 100.0 * NAV.std.accel_vrw_mps_per_sqrts))
+    loud = ImuPrior(name="loud", std=std)
+    reference = Gnss(interval_s=10.0) if not mot.fixed_base else FixedSite(interval_s=10.0)
+    model = CalibrationModel(laws.get("2axis-calib"), mot, loud, reference=reference, vertical="held")
+    assert model.isotropic_white is True
+    every_point = copy.copy(model)
+    object.__setattr__(every_point, "isotropic_white", False)
+    grid = kalman._grid(model, 3600.0, 2.0, 600.0)  # the forced flag would be refused there as stale
+    once, each = (kalman._run(m, None, 2.0, *grid) for m in (model, every_point))
+    assert float(jnp.min(each.sigma_ratio)) < 0.9  # something was calibrated
+    np.testing.assert_allclose(once.sigma_ratio, each.sigma_ratio, rtol=1e-12, atol=0.0)
+    arw = std.gyro_arw_rad_per_sqrts * jnp.array([1.0, 1.0, 2.0])
+    unequal = eqx.tree_at(lambda e: e.gyro_arw_rad_per_sqrts, std, arw)
+    assert CalibrationModel(laws.get("2axis-calib"), mot, ImuPrior(name="unequal", std=unequal),
+                            reference=reference, vertical="held").isotropic_white is False  # fmt: skip
+    stale = eqx.tree_at(lambda m: m.prior, model, ImuPrior(name="unequal", std=unequal))
+    with pytest.raises(ValueError, match="white noise"):
+        kalman.covariance_channel(stale, duration_s=600.0)
+
+
 class _TimeVaryingStationary(motion.Stationary):
     """A fixed base the filter must treat as moving: every point's own system matrix."""
 
@@ -417,6 +447,7 @@ def test_the_fixed_base_prediction_gives_the_general_path_numbers():
         moving = _TimeVaryingStationary(lat_deg=LAT_DEG)
         general = CalibrationModel(laws.get("2axis-calib"), moving, prior, **kw)
         assert BASE.fixed_base and not general.motion.fixed_base and not fixed.coefficient_walk
+        assert fixed.isotropic_white is (prior is NAV)  # every point's noise, with unequal axes
         a = kalman.covariance_channel(fixed, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
         b = kalman.covariance_channel(general, duration_s=7200.0, dt_s=2.0, save_dt_s=600.0)
         assert float(jnp.min(b.sigma_ratio)) < 0.5
