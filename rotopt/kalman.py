@@ -497,15 +497,12 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
     f_0, _, q_0 = model.system_blocks(tuple(jax.tree.map(lambda a: a[0], k) for k in kins))
     q_c = model.scaled_coefficient_noise()
     qd_cc, pos_end = jnp.diag(q_c * (steps * dt)), pos_after[steps - 1 :: steps]
-    # Q_nav the same at every point with isotropic white noise, F on a fixed base: each built once
-    # from the first point (the per-point values above are then unused)
-    q_nav = q_0 if model.isotropic_white else q_pts
-    if model.motion.fixed_base:  # one RK4 transition for every step
-        f = jnp.broadcast_to(f_0, (3, *f_0.shape))
-        if not model.coefficient_walk:
-            return *_fixed_base_intervals(f, g_pts, q_nav, steps, dt), qd_cc, pos_end
-    else:
-        f = stages(f_pts)
+    # F on a fixed base and Q_nav with isotropic white noise are the same at every point: each is
+    # built once, from the first point (the per-point values above are then unused)
+    f = jnp.broadcast_to(f_0, (3, *f_0.shape)) if model.motion.fixed_base else stages(f_pts)
+    if model.motion.fixed_base and not model.coefficient_walk:
+        q = q_0 if model.isotropic_white else q_pts
+        return *_fixed_base_intervals(f, g_pts, q, steps, dt), qd_cc, pos_end
     g = stages(g_pts)
     q_nav = jnp.broadcast_to(q_0, (n_steps, 3, *q_0.shape)) if model.isotropic_white else stages(q_pts)
     n_nav = f.shape[-1]

@@ -393,6 +393,17 @@ def test_a_prior_without_coefficient_walk_skips_its_noise_with_the_same_numbers(
         kalman.covariance_channel(stale, duration_s=600.0)
 
 
+def _white_noise_prior(name, gyro, accel):
+    """The navigation grade with its gyro and accelerometer white noise scaled by ``gyro`` and
+    ``accel`` (per axis, ``(3,)``)."""
+    std = eqx.tree_at(
+        lambda e: (e.gyro_arw_rad_per_sqrts, e.accel_vrw_mps_per_sqrts),
+        NAV.std,
+        (gyro * NAV.std.gyro_arw_rad_per_sqrts, accel * NAV.std.accel_vrw_mps_per_sqrts),
+    )
+    return ImuPrior(name=name, std=std)
+
+
 @pytest.mark.parametrize("mot", [BASE, motion.Ship(lat_deg=LAT_DEG, speed_kn=15.0, course_deg=30.0)])
 def test_isotropic_white_noise_is_built_once_with_the_same_numbers(mot):
     """With each sensor's white noise the same on its axes (every built-in grade,
@@ -402,9 +413,7 @@ def test_isotropic_white_noise_is_built_once_with_the_same_numbers(mot):
     keeps every point, and one swapped in after construction is refused."""
     import copy
 
-    std = eqx.tree_at(lambda e: (e.gyro_arw_rad_per_sqrts, e.accel_vrw_mps_per_sqrts), NAV.std,
-                      (100.0 * NAV.std.gyro_arw_rad_per_sqrts, 100.0 * NAV.std.accel_vrw_mps_per_sqrts))
-    loud = ImuPrior(name="loud", std=std)
+    loud = _white_noise_prior("loud", jnp.full(3, 100.0), jnp.full(3, 100.0))
     reference = Gnss(interval_s=10.0) if not mot.fixed_base else FixedSite(interval_s=10.0)
     model = CalibrationModel(laws.get("2axis-calib"), mot, loud, reference=reference, vertical="held")
     assert model.isotropic_white is True
@@ -414,11 +423,10 @@ def test_isotropic_white_noise_is_built_once_with_the_same_numbers(mot):
     once, each = (kalman._run(m, None, 2.0, *grid) for m in (model, every_point))
     assert float(jnp.min(each.sigma_ratio)) < 0.9  # something was calibrated
     np.testing.assert_allclose(once.sigma_ratio, each.sigma_ratio, rtol=1e-12, atol=0.0)
-    arw = std.gyro_arw_rad_per_sqrts * jnp.array([1.0, 1.0, 2.0])
-    unequal = eqx.tree_at(lambda e: e.gyro_arw_rad_per_sqrts, std, arw)
-    assert CalibrationModel(laws.get("2axis-calib"), mot, ImuPrior(name="unequal", std=unequal),
-                            reference=reference, vertical="held").isotropic_white is False  # fmt: skip
-    stale = eqx.tree_at(lambda m: m.prior, model, ImuPrior(name="unequal", std=unequal))
+    unequal = _white_noise_prior("unequal", jnp.array([100.0, 100.0, 200.0]), jnp.full(3, 100.0))
+    assert CalibrationModel(laws.get("2axis-calib"), mot, unequal, reference=reference,
+                            vertical="held").isotropic_white is False  # fmt: skip
+    stale = eqx.tree_at(lambda m: m.prior, model, unequal)
     with pytest.raises(ValueError, match="white noise"):
         kalman.covariance_channel(stale, duration_s=600.0)
 
@@ -437,10 +445,8 @@ def test_the_fixed_base_prediction_gives_the_general_path_numbers():
     navigation grade's, so that every step's noise forcing differs as the IMU turns and weighs
     in sigma_k."""
     kw = dict(reference=FixedSite(interval_s=10.0), vertical="held")
-    std, unequal = NAV.std, 100.0 * jnp.array([1.0, 2.0, 4.0])
-    white = eqx.tree_at(lambda e: (e.gyro_arw_rad_per_sqrts, e.accel_vrw_mps_per_sqrts), std,
-                        (unequal * std.gyro_arw_rad_per_sqrts, unequal * std.accel_vrw_mps_per_sqrts))
-    noisy = ImuPrior(name="anisotropic", std=white)
+    unequal = 100.0 * jnp.array([1.0, 2.0, 4.0])
+    noisy = _white_noise_prior("anisotropic", unequal, unequal)
     results = {}
     for prior in (NAV, noisy):
         fixed = CalibrationModel(laws.get("2axis-calib"), BASE, prior, **kw)
