@@ -27,7 +27,15 @@ measurements ``P~`` follows ``dP/dt = A P + P A^T + Q`` and the state ``dx/dt = 
 steps written as maps (``x <- Phi x``, ``P <- Phi P Phi^T + Q_d``, fourth order, see
 :mod:`rotopt.integrate`) and composed into one map per measurement interval, computed for a
 block of intervals at once; measurements are applied on the blocks of ``P`` as
-``P - K S K^T``, with ``S`` factored by Cholesky, symmetrized (:func:`_update`).
+``P - K S K^T``, with ``S`` factored by Cholesky, symmetrized (:func:`_update`). The
+covariance channel without process noise on the coefficients (every built-in grade) runs as
+Friedland's two-stage filter (B. Friedland, "Treatment of bias in recursive filtering", IEEE
+Trans. Automatic Control 14(4), 1969), exact for constant coefficients uncorrelated with the
+navigation errors at the start: a bias-free filter of the navigation errors, the linear
+recursion of its estimate's sensitivity to the coefficients, and the coefficients' information
+as a sum; ``P`` is assembled at the saves alone (:func:`_two_stage_blocks`). On a fixed base
+with isotropic white noise the bias-free filter does not depend on the laws and is computed
+once, before the blocks.
 ``sqrt(diag P~)`` is then directly the review's ``sigma_k = sqrt(P_k/P_0)`` (eq 14).
 Everything is one jit-compiled, checkpointed scan over blocks, differentiable in the laws'
 parameters.
@@ -57,9 +65,11 @@ from rotopt.integrate import (
     run_weights,
     scan_grid,
     time_grid,
+    transition_powers,
 )
-from rotopt.kinematics import grid_kinematics, stages
+from rotopt.kinematics import body_kinematics, grid_kinematics, sensor_kinematics, stages
 from rotopt.laws.base import AbstractRotationLaw
+from rotopt.laws.fixed import NoRotation
 from rotopt.laws.sampled import engine_law
 from rotopt.motion import AbstractMotion, Stationary
 from rotopt.states import Vertical, vertical_mask
@@ -535,21 +545,44 @@ def _fixed_base_intervals(f, g_pts, q, steps, dt):
     the transition ``M`` of ``f`` ``(3, n, n)``, so an interval's is ``M^steps``, its ``X`` the
     weighted sum of the forcing (:func:`rotopt.integrate.run_weights`), its ``xx`` the sum of
     every step's RK4 ``Q_d`` carried to the interval's end, ``M^(steps-1-j) Q_j
-    M^(steps-1-j)^T`` (one sum for every interval when ``q`` is the same everywhere), and its
-    ``xc`` zero: the composition of the steps' maps, reassociated (equal to rounding), with no
-    recursion."""
+    M^(steps-1-j)^T`` (one sum for every interval when ``q`` is the same everywhere:
+    :func:`_fixed_base_noise`), and its ``xc`` zero: the composition of the steps' maps,
+    reassociated (equal to rounding), with no recursion."""
     m = rk4_affine(f, None, dt)[0]
     weights, powers = run_weights(m, f, dt, steps)
     x = run_sums(weights, g_pts, steps, dt)  # (n_intervals, n, c)
     n_intervals, n = x.shape[0], m.shape[-1]
-    carry = powers[steps - 1 :: -1]  # M^(steps-1-j), j = 0 .. steps-1
     if q.ndim == 2:
-        qd = rk4_lyapunov_forcing(f, jnp.broadcast_to(q, f.shape), dt)
-        xx = jnp.broadcast_to(jnp.einsum("jab,bc,jdc->ad", carry, qd, carry), (n_intervals, n, n))
+        xx = jnp.broadcast_to(_fixed_base_noise(f, q, powers, dt), (n_intervals, n, n))
     else:
+        carry = powers[steps - 1 :: -1]  # M^(steps-1-j), j = 0 .. steps-1
         qd = rk4_lyapunov_forcing(f, stages(q), dt).reshape(n_intervals, steps, n, n)
         xx = jnp.einsum("jab,ijbc,jdc->iad", carry, qd, carry)
     return (jnp.broadcast_to(powers[steps], (n_intervals, n, n)), x), (xx, jnp.zeros_like(x))
+
+
+def _fixed_base_noise(f, q, powers, dt):
+    """``Q_d`` ``(n, n)`` of an interval of ``steps`` RK4 steps on a fixed base, with the white
+    noise ``q`` ``(n, n)`` the same at every point: ``sum_j M^(steps-1-j) Q_step M^(steps-1-j)^T``
+    from the transition's ``powers`` ``(steps + 1, n, n)``, ``M^0 .. M^steps``."""
+    carry = powers[-2::-1]  # M^(steps-1-j), j = 0 .. steps-1
+    qd = rk4_lyapunov_forcing(f, jnp.broadcast_to(q, f.shape), dt)
+    return jnp.einsum("jab,bc,jdc->ad", carry, qd, carry)
+
+
+def _bias_free_maps(model, steps, dt):
+    """``(M, Q_d, H)`` of the navigation errors over one measurement interval on a fixed base
+    with isotropic white noise, in the order of :func:`_nav_first` (``H`` without the
+    coefficients' columns): from the body's kinematics alone, the sensor turned by no law
+    (``C Q_s C^T = sigma^2 I`` whatever the attitude), so they depend on the motion and the
+    prior and not on the laws."""
+    pos = model.motion.initial_position
+    kin = sensor_kinematics(body_kinematics(model.motion, 0.0, pos[0], pos[2]), NoRotation()(0.0))
+    f, _, q = model.system_blocks((kin,) * len(model.laws))
+    f = jnp.broadcast_to(f, (3, *f.shape))
+    powers = transition_powers(rk4_affine(f, None, dt)[0], steps + 1)
+    perm, n_nav = _nav_first(model)
+    return powers[steps], _fixed_base_noise(f, q, powers, dt), model.measurement_matrix(pos)[:, perm[:n_nav]]
 
 
 def _update(h, p, x=None, z=None):
@@ -632,17 +665,95 @@ def _grid(model, duration_s, dt_s, save_dt_s):
     return n_saves, save_every, steps
 
 
+def _bias_free_interval(pbar, maps):
+    """One interval of the bias-free filter of Friedland's two-stage form: its covariance
+    ``pbar`` ``(n_nav, n_nav)`` predicted by ``M`` and ``Q_d`` and updated by ``H``; returns it
+    and the interval's ``G = L^-1 H`` ``(m, n_nav)`` and ``T = I - K H`` ``(n_nav, n_nav)``
+    (``S = L L^T``, ``K = P H^T S^-1``), which carry the coefficients' part."""
+    m, q, h = maps
+    pbar = m @ pbar @ m.T + q
+    hp = h @ pbar
+    chol = jnp.linalg.cholesky(hp @ h.T + jnp.eye(h.shape[0]))
+    w = jax.scipy.linalg.solve_triangular(chol, jnp.concatenate([hp, h], axis=1), lower=True)
+    w_x, g = w[:, : pbar.shape[0]], w[:, pbar.shape[0] :]
+    pbar = pbar - w_x.T @ w_x
+    pbar = 0.5 * (pbar + pbar.T)
+    return pbar, (pbar, g, jnp.eye(pbar.shape[0]) - w_x.T @ g)
+
+
+def _sensitivity_interval(v, maps):
+    """The coefficients' part of one interval: the bias-free estimate's sensitivity to the
+    coefficients ``v`` ``(n_nav, n_c)``, predicted ``u = M v + X`` and updated ``T u``; returns it
+    and the whitened measurement sensitivity ``e = G u`` ``(m, n_c)``, whose ``e^T e`` summed is
+    the information the measurements give on the coefficients."""
+    m, x, g, t = maps
+    u = m @ v + x
+    return t @ u, (t @ u, g @ u)
+
+
+def _two_stage_block(p, trans, free, keep):
+    """The two-stage carry ``(pbar, v, info)`` after a block's intervals, and at the ends of its
+    runs (the local indices ``keep``, static): the sensitivities stepped with the bias-free
+    filter's outputs ``free`` ``(pbar, G, T)`` per interval, and the information summed over
+    each run. ``trans``: the intervals' transition blocks ``(M, X)``."""
+    _, v, info = p
+    pbars, g, t = free
+    v, (vs, e) = jax.lax.scan(_sensitivity_interval, v, (*trans, g, t))
+    runs = max(len(keep), 1)
+    gained = jnp.einsum("jmc,jmd->jcd", e, e).reshape(runs, e.shape[0] // runs, *info.shape).sum(1)
+    infos = info[None] + jnp.cumsum(gained, axis=0)
+    idx = jnp.array(keep, dtype=int)
+    return (pbars[-1], v, infos[-1]), (pbars[idx], vs[idx], infos[: len(keep)])
+
+
+def _two_stage_blocks(p):
+    """The blocks ``(xx, xc, cc)`` of ``P`` from the two-stage carry ``(pbar, v, info)``: ``cc =
+    info^-1``, ``xc = v cc``, ``xx = pbar + v cc v^T`` (Friedland 1969, exact for constant
+    coefficients uncorrelated with the navigation errors at the start)."""
+    pbar, v, info = p
+    cc = jax.scipy.linalg.cho_solve((jnp.linalg.cholesky(info), True), jnp.eye(info.shape[0]))
+    cc = 0.5 * (cc + cc.T)
+    xc = v @ cc
+    xx = pbar + xc @ v.T
+    return 0.5 * (xx + xx.T), xc, cc
+
+
 @eqx.filter_jit
 def _run(model, z, dt, n_saves, save_every, steps):
     n = model.n_states
     perm, n_nav = _nav_first(model)
     unperm = np.argsort(perm)
+    # Without process noise on the coefficients the covariance channel runs as a bias-free
+    # filter of the navigation errors and a linear recursion of their sensitivity to the
+    # coefficients (Friedland's two-stage filter): the information on the coefficients is a
+    # sum, and P is assembled at the saves alone.
+    two_stage = z is None and not model.coefficient_walk
+    # On a fixed base with isotropic white noise the bias-free filter's M, Q_d and H are the same
+    # for every interval and do not depend on the laws (C Q_s C^T = sigma^2 I whatever the
+    # attitude): its whole sequence is computed once, outside the blocks, and its outputs are
+    # constants of the laws' parameters (no recomputation under the blocks' checkpoints, no
+    # reverse pass through it).
+    ahead = two_stage and model.motion.fixed_base and model.isotropic_white
+    if ahead:
+        maps = _bias_free_maps(model, steps, dt)
+        _, bias_free = jax.lax.scan(lambda p, _: _bias_free_interval(p, maps), jnp.eye(n_nav), None,
+                                    length=n_saves * save_every)  # fmt: skip
 
     def block(carry, k0, n_intervals, keep):
         pos, x, p = carry
         trans, qd, qd_cc, pos_end = _interval_maps(model, pos, k0, n_intervals, steps, dt)
-        # every interval's H at once; its coefficients' columns are zero (measurements see navigation errors)
-        h = jax.vmap(model.measurement_matrix)(pos_end)[:, :, perm[:n_nav]]
+        idx = jnp.array(keep, dtype=int)
+        if ahead:  # the bias-free filter's intervals, computed before the blocks
+            free = tuple(jax.lax.dynamic_slice_in_dim(a, k0, n_intervals) for a in bias_free)
+        else:
+            # every interval's H at once, without its coefficients' columns (zero: measurements
+            # see the navigation errors)
+            h = jax.vmap(model.measurement_matrix)(pos_end)[:, :, perm[:n_nav]]
+            if two_stage:
+                _, free = jax.lax.scan(_bias_free_interval, p[0], (trans[0], qd[0], h))
+        if two_stage:
+            p, kept = _two_stage_block(p, trans, free, keep)
+            return (pos_end[-1], x, p), jax.vmap(save)((None, jnp.broadcast_to(x, (len(keep), n)), kept))
         if z is not None:  # whitened
             zs = jax.lax.dynamic_slice_in_dim(z, k0, n_intervals) / model.measurement_std()[None]
 
@@ -659,15 +770,15 @@ def _run(model, z, dt, n_saves, save_every, steps):
 
         (x, p), kept = jax.lax.scan(interval, (x, p), jnp.arange(n_intervals))
         xs, ps = (jnp.broadcast_to(x, (n_intervals, n)), kept) if z is None else kept
-        idx = jnp.array(keep, dtype=int)
         return (pos_end[-1], x, p), jax.vmap(save)((None, xs[idx], jax.tree.map(lambda a: a[idx], ps)))
 
     def save(carry):
         _, x, p = carry
+        p = _two_stage_blocks(p) if two_stage else p
         sig = jnp.sqrt(jnp.concatenate([jnp.diagonal(p[0]), jnp.diagonal(p[2])]))
         return x[unperm], sig[unperm], jnp.linalg.eigvalsh(jax.lax.stop_gradient(_full(p)))[0]
 
-    p0 = (jnp.eye(n_nav), jnp.zeros((n_nav, n - n_nav)), jnp.eye(n - n_nav))
+    p0 = (jnp.eye(n_nav), jnp.zeros((n_nav, n - n_nav)), jnp.eye(n - n_nav))  # (pbar, v, info) when two-stage
     carry0 = (model.motion.initial_position, jnp.zeros(n), p0)
     max_intervals = max(1, MAX_BLOCK_STEPS // steps)
     (x, sig, lam), _ = scan_grid(block, carry0, n_saves, save_every, save, max_steps=max_intervals)

@@ -132,6 +132,39 @@ def test_the_channel_is_the_dense_filter_written_out(law_name, mot, reference, d
     np.testing.assert_allclose(np.asarray(r.sigma_ratio[1:]), dense, rtol=1e-4, atol=0.0)
 
 
+@pytest.mark.parametrize(
+    ("mot", "reference", "white", "rtol"),
+    [
+        (BASE, FixedSite(interval_s=10.0), 100.0, 1e-12),  # the bias-free filter computed before the blocks
+        (BASE, FixedSite(interval_s=10.0), jnp.array([100.0, 200.0, 400.0]), 1e-12),  # ... and in them
+        (motion.Ship(lat_deg=LAT_DEG, speed_kn=15.0, course_deg=30.0), Gnss(interval_s=10.0), 100.0, 1e-12),
+        (BASE, Tandem(laws.get("1axis-4pos"), interval_s=10.0), 100.0, 1e-7),
+    ],
+)  # fmt: skip
+def test_the_two_stage_channel_is_the_filter_on_its_blocks(mot, reference, white, rtol):
+    """Without coefficient noise the covariance channel runs as Friedland's two-stage filter: a
+    bias-free filter of the navigation errors, the linear recursion of their sensitivity to the
+    coefficients, the coefficients' information summed, P assembled at the saves. The filter on
+    data carries P on its blocks and updates them together; its covariance does not depend on
+    the data, so on zero measurements it gives the channel's sigma_k and smallest eigenvalue.
+    White noise a hundred times the grade's (isotropic, or unequal on the sensor axes, when the
+    bias-free filter depends on the law's attitude) so that it weighs; 1 h at 2 s. The two
+    round apart by a few 1e-15, and in the tandem by up to 3e-9 (5e-8 at the grade's noise):
+    the difference of two systems leaves their common errors unobserved (sigma_k of the common
+    position up to 5e3 within the hour) beside coefficients calibrated to a tenth."""
+    prior = _white_noise_prior("loud", white * jnp.ones(3), white * jnp.ones(3))
+    model = CalibrationModel(laws.get("2axis-calib"), mot, prior, fields=kalman.STANDARD, reference=reference,
+                             vertical="held")  # fmt: skip
+    assert model.coefficient_walk is False and model.isotropic_white is (jnp.ndim(white) == 0)
+    channel = kalman.covariance_channel(model, duration_s=3600.0, dt_s=2.0, save_dt_s=600.0)
+    zero = kalman.run_filter(model, jnp.zeros((360, model.n_measurements)), dt_s=2.0, save_dt_s=600.0)
+    assert float(jnp.min(channel.sigma_ratio)) < 0.9  # something was calibrated
+    np.testing.assert_allclose(channel.sigma_ratio, zero.sigma_ratio, rtol=rtol, atol=0.0)
+    # eigvalsh resolves the smallest eigenvalue to rounding of the largest (P's largest diagonal)
+    atol = 1e-14 * float(jnp.max(zero.sigma_ratio)) ** 2
+    np.testing.assert_allclose(channel.min_eigenvalue, zero.min_eigenvalue, rtol=1e-9, atol=atol)
+
+
 def test_sigma_of_constant_coefficients_never_grows_and_covariance_stays_psd():
     _, r = _channel("2axis-16pos", kalman.STANDARD, hours=2.0, vertical="free")
     s = np.asarray(r.sigma_ratio)[:, -21:]
@@ -370,9 +403,10 @@ def test_system_blocks_are_the_non_zero_blocks_of_the_system_navigation_first():
 
 def test_a_prior_without_coefficient_walk_skips_its_noise_with_the_same_numbers():
     """Without a rate random walk on a calibrated bias (every built-in grade) the prediction's
-    noise forcing is the navigation block's alone (coefficient_walk False); the full blocks'
-    arithmetic, forced on the same model, gives the same sigma_k. A prior with a walk keeps the
-    full path, and one swapped in after construction is refused."""
+    noise forcing is the navigation block's alone (coefficient_walk False) and the channel runs
+    as the two-stage filter; the full blocks' prediction and update, forced on the same model,
+    give the same sigma_k. A prior with a walk keeps the full path, and one swapped in after
+    construction is refused."""
     import copy
 
     model = CalibrationModel(laws.get("2axis-calib"), BASE, NAV, reference=FixedSite(interval_s=10.0),
