@@ -681,24 +681,19 @@ def _bias_free_interval(pbar, maps):
     return pbar, (pbar, g, jnp.eye(pbar.shape[0]) - w_x.T @ g)
 
 
-def _sensitivity_interval(v, maps):
-    """The coefficients' part of one interval: the bias-free estimate's sensitivity to the
-    coefficients ``v`` ``(n_nav, n_c)``, predicted ``u = M v + X`` and updated ``T u``; returns it
-    and the whitened measurement sensitivity ``e = G u`` ``(m, n_c)``, whose ``e^T e`` summed is
-    the information the measurements give on the coefficients."""
-    m, x, g, t = maps
-    u = m @ v + x
-    return t @ u, (t @ u, g @ u)
-
-
 def _two_stage_block(p, trans, free, keep):
     """The two-stage carry ``(pbar, v, info)`` after a block's intervals, and at the ends of its
-    runs (the local indices ``keep``, static): the sensitivities stepped with the bias-free
-    filter's outputs ``free`` ``(pbar, G, T)`` per interval, and the information summed over
-    each run. ``trans``: the intervals' transition blocks ``(M, X)``."""
-    _, v, info = p
+    runs (the local indices ``keep``, static). ``v`` ``(n_nav, n_c)`` is the bias-free estimate's
+    sensitivity to the coefficients, predicted ``u = M v + X`` and updated ``T u`` with the
+    bias-free filter's outputs ``free`` ``(pbar, G, T)`` per interval (``trans``: the
+    intervals' ``(M, X)``); ``e = G u`` ``(m, n_c)`` is the whitened measurement's, and ``e^T e``
+    summed over each run the information the measurements give on the coefficients."""
+    _, v0, info = p
     pbars, g, t = free
-    v, (vs, e) = jax.lax.scan(_sensitivity_interval, v, (*trans, g, t))
+    m, x = trans
+    # v_k = T_k u_k with u_k = M_k v_(k-1) + X_k: one product a step, the rest for every step at once
+    v, vs = jax.lax.scan(lambda v, ab: (ab[0] @ v + ab[1],) * 2, v0, (t @ m, t @ x))
+    e = g @ (m @ jnp.concatenate([v0[None], vs[:-1]]) + x)  # whitened measurement sensitivities
     runs = max(len(keep), 1)
     gained = jnp.einsum("jmc,jmd->jcd", e, e).reshape(runs, e.shape[0] // runs, *info.shape).sum(1)
     infos = info[None] + jnp.cumsum(gained, axis=0)
