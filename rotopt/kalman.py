@@ -681,6 +681,12 @@ def _bias_free_interval(pbar, maps):
     return pbar, (pbar, g, jnp.eye(pbar.shape[0]) - w_x.T @ g)
 
 
+BIAS_FREE_MAX_BYTES = 256 * 2**20
+"""The most memory the covariance channel's bias-free sequence is kept in (``(P, G, T)`` of
+every measurement interval: 15 MB for 24 h every 10 s with 9 navigation states, 150 MB every
+1 s); a longer one is stepped again in every block, its gradient about a sixth slower."""
+
+
 def _two_stage_block(p, trans, free, keep):
     """The two-stage carry ``(pbar, v, info)`` after a block's intervals, and at the ends of its
     runs (the local indices ``keep``, static). ``v`` ``(n_nav, n_c)`` is the bias-free estimate's
@@ -725,14 +731,20 @@ def _run(model, z, dt, n_saves, save_every, steps):
     two_stage = z is None and not model.coefficient_walk
     # On a fixed base with isotropic white noise the bias-free filter's M, Q_d and H are the same
     # for every interval and do not depend on the laws (C Q_s C^T = sigma^2 I whatever the
-    # attitude): its whole sequence is computed once, outside the blocks, and its outputs are
-    # constants of the laws' parameters (no recomputation under the blocks' checkpoints, no
-    # reverse pass through it).
-    ahead = two_stage and model.motion.fixed_base and model.isotropic_white
-    if ahead:
+    # attitude), so a gradient never runs it back; its whole sequence is computed once, outside
+    # the blocks (no recomputation under their checkpoints), unless it would take more than
+    # BIAS_FREE_MAX_BYTES, when each block steps it again.
+    law_free = two_stage and model.motion.fixed_base and model.isotropic_white
+    sequence_bytes = 8 * n_saves * save_every * (2 * n_nav + model.n_measurements) * n_nav
+    ahead = law_free and sequence_bytes <= BIAS_FREE_MAX_BYTES
+    if law_free:
         maps = _bias_free_maps(model, steps, dt)
-        _, bias_free = jax.lax.scan(lambda p, _: _bias_free_interval(p, maps), jnp.eye(n_nav), None,
-                                    length=n_saves * save_every)  # fmt: skip
+
+        def bias_free_run(pbar, length):
+            return jax.lax.scan(lambda pb, _: _bias_free_interval(pb, maps), pbar, None, length=length)[1]
+
+    if ahead:
+        bias_free = bias_free_run(jnp.eye(n_nav), n_saves * save_every)
 
     def block(carry, k0, n_intervals, keep):
         pos, x, p = carry
@@ -740,6 +752,8 @@ def _run(model, z, dt, n_saves, save_every, steps):
         idx = jnp.array(keep, dtype=int)
         if ahead:  # the bias-free filter's intervals, computed before the blocks
             free = tuple(jax.lax.dynamic_slice_in_dim(a, k0, n_intervals) for a in bias_free)
+        elif law_free:  # the same on the law-free maps, the block's intervals (a long horizon)
+            free = bias_free_run(p[0], n_intervals)
         else:
             # every interval's H at once, without its coefficients' columns (zero: measurements
             # see the navigation errors)

@@ -165,6 +165,25 @@ def test_the_two_stage_channel_is_the_filter_on_its_blocks(mot, reference, white
     np.testing.assert_allclose(channel.min_eigenvalue, zero.min_eigenvalue, rtol=1e-9, atol=atol)
 
 
+def test_a_long_bias_free_sequence_is_stepped_in_the_blocks_with_the_same_numbers(monkeypatch):
+    """The law-free bias-free sequence of a fixed base is kept whole up to BIAS_FREE_MAX_BYTES
+    and stepped again in every block beyond it: the same sigma_k both ways, saves at every
+    measurement (blocks of several intervals) and every 4000 s (an interval split across
+    blocks)."""
+    model = CalibrationModel(laws.get("2axis-calib"), BASE, NAV, fields=kalman.STANDARD,
+                             reference=FixedSite(interval_s=10.0), vertical="held")  # fmt: skip
+    for save_dt_s in (10.0, 4000.0):
+        kw = dict(duration_s=8000.0, dt_s=2.0, save_dt_s=save_dt_s)
+        kept = kalman.covariance_channel(model, **kw)
+        monkeypatch.setattr(kalman, "BIAS_FREE_MAX_BYTES", 0)
+        jax.clear_caches()
+        stepped = kalman.covariance_channel(model, **kw)
+        monkeypatch.undo()
+        jax.clear_caches()
+        assert float(jnp.min(kept.sigma_ratio)) < 0.5
+        np.testing.assert_allclose(stepped.sigma_ratio, kept.sigma_ratio, rtol=1e-13, atol=0.0)
+
+
 def test_sigma_of_constant_coefficients_never_grows_and_covariance_stays_psd():
     _, r = _channel("2axis-16pos", kalman.STANDARD, hours=2.0, vertical="free")
     s = np.asarray(r.sigma_ratio)[:, -21:]
