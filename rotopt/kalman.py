@@ -35,7 +35,7 @@ navigation errors at the start: a bias-free filter of the navigation errors, the
 recursion of its estimate's sensitivity to the coefficients, and the coefficients' information
 as a sum; ``P`` is assembled at the saves alone (:func:`_two_stage_blocks`). On a fixed base
 with isotropic white noise the bias-free filter does not depend on the laws and is computed
-once, before the blocks.
+once, before the blocks (up to :data:`BIAS_FREE_MAX_BYTES` of it; beyond, in every block).
 ``sqrt(diag P~)`` is then directly the review's ``sigma_k = sqrt(P_k/P_0)`` (eq 14).
 Everything is one jit-compiled, checkpointed scan over blocks, differentiable in the laws'
 parameters.
