@@ -505,10 +505,12 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
         kins.append(kin)
     f_pts, g_pts, q_pts = jax.vmap(lambda *ks: model.system_blocks(ks))(*kins)  # (2 n_steps + 1, ., .)
     f_0, _, q_0 = model.system_blocks(tuple(jax.tree.map(lambda a: a[0], k) for k in kins))
+    if model.isotropic_white:  # built without the laws: nothing downstream depends on them through it
+        q_0 = model.system_blocks(_law_free_kinematics(model))[2]
     q_c = model.scaled_coefficient_noise()
     qd_cc, pos_end = jnp.diag(q_c * (steps * dt)), pos_after[steps - 1 :: steps]
     # F on a fixed base and Q_nav with isotropic white noise are the same at every point: each is
-    # built once, from the first point (the per-point values above are then unused)
+    # built once (the per-point values above are then unused)
     f = jnp.broadcast_to(f_0, (3, *f_0.shape)) if model.motion.fixed_base else stages(f_pts)
     if model.motion.fixed_base and not model.coefficient_walk:
         q = q_0 if model.isotropic_white else q_pts
@@ -576,13 +578,22 @@ def _bias_free_maps(model, steps, dt):
     coefficients' columns): from the body's kinematics alone, the sensor turned by no law
     (``C Q_s C^T = sigma^2 I`` whatever the attitude), so they depend on the motion and the
     prior and not on the laws."""
-    pos = model.motion.initial_position
-    kin = sensor_kinematics(body_kinematics(model.motion, 0.0, pos[0], pos[2]), NoRotation()(0.0))
-    f, _, q = model.system_blocks((kin,) * len(model.laws))
+    f, _, q = model.system_blocks(_law_free_kinematics(model))
     f = jnp.broadcast_to(f, (3, *f.shape))
     powers = transition_powers(rk4_affine(f, None, dt)[0], steps + 1)
     perm, n_nav = _nav_first(model)
-    return powers[steps], _fixed_base_noise(f, q, powers, dt), model.measurement_matrix(pos)[:, perm[:n_nav]]
+    h = model.measurement_matrix(model.motion.initial_position)[:, perm[:n_nav]]
+    return powers[steps], _fixed_base_noise(f, q, powers, dt), h
+
+
+def _law_free_kinematics(model):
+    """Every SINS's kinematics at ``t = 0`` and the initial position with the sensor turned by
+    no law: the body's system matrix, and with isotropic white noise the navigation noise
+    (``C Q_s C^T = sigma^2 I`` whatever the attitude ``C``), without a data dependence on the
+    laws (a gradient in their parameters then has nothing to run back through them)."""
+    pos = model.motion.initial_position
+    kin = sensor_kinematics(body_kinematics(model.motion, 0.0, pos[0], pos[2]), NoRotation()(0.0))
+    return (kin,) * len(model.laws)
 
 
 def _update(h, p, x=None, z=None):
