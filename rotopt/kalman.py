@@ -745,10 +745,10 @@ def _run(model, z, dt, n_saves, save_every, steps):
     # attitude), so a gradient never runs it back; its whole sequence is computed once, outside
     # the blocks (no recomputation under their checkpoints), unless it would take more than
     # BIAS_FREE_MAX_BYTES, when each block steps it again.
-    law_free = two_stage and model.motion.fixed_base and model.isotropic_white
+    same_maps = two_stage and model.motion.fixed_base and model.isotropic_white
     sequence_bytes = 8 * n_saves * save_every * (2 * n_nav + model.n_measurements) * n_nav
-    ahead = law_free and sequence_bytes <= BIAS_FREE_MAX_BYTES
-    if law_free:
+    ahead = same_maps and sequence_bytes <= BIAS_FREE_MAX_BYTES
+    if same_maps:
         maps = _bias_free_maps(model, steps, dt)
 
         def bias_free_run(pbar, length):
@@ -763,7 +763,7 @@ def _run(model, z, dt, n_saves, save_every, steps):
         idx = jnp.array(keep, dtype=int)
         if ahead:  # the bias-free filter's intervals, computed before the blocks
             free = tuple(jax.lax.dynamic_slice_in_dim(a, k0, n_intervals) for a in bias_free)
-        elif law_free:  # the same on the law-free maps, the block's intervals (a long horizon)
+        elif same_maps:  # the same on the law-free maps, the block's intervals (a long horizon)
             free = bias_free_run(p[0], n_intervals)
         else:
             # every interval's H at once, without its coefficients' columns (zero: measurements
