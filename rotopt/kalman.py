@@ -504,13 +504,12 @@ def _interval_maps(model, pos, k0, n_intervals, steps, dt):
         kin, pos_after = grid_kinematics(model.motion, engine_law(law), pos, k0 * steps, n_steps, dt)
         kins.append(kin)
     f_pts, g_pts, q_pts = jax.vmap(lambda *ks: model.system_blocks(ks))(*kins)  # (2 n_steps + 1, ., .)
-    f_0, _, q_0 = model.system_blocks(tuple(jax.tree.map(lambda a: a[0], k) for k in kins))
-    if model.isotropic_white:  # built without the laws: nothing downstream depends on them through it
-        q_0 = model.system_blocks(_law_free_kinematics(model))[2]
+    # F on a fixed base and Q_nav with isotropic white noise are the same at every point: each is
+    # built once, without the laws (nothing downstream depends on them through it; the per-point
+    # values above are then unused)
+    f_0, _, q_0 = model.system_blocks(_law_free_kinematics(model))
     q_c = model.scaled_coefficient_noise()
     qd_cc, pos_end = jnp.diag(q_c * (steps * dt)), pos_after[steps - 1 :: steps]
-    # F on a fixed base and Q_nav with isotropic white noise are the same at every point: each is
-    # built once (the per-point values above are then unused)
     f = jnp.broadcast_to(f_0, (3, *f_0.shape)) if model.motion.fixed_base else stages(f_pts)
     if model.motion.fixed_base and not model.coefficient_walk:
         q = q_0 if model.isotropic_white else q_pts
@@ -760,7 +759,6 @@ def _run(model, z, dt, n_saves, save_every, steps):
     def block(carry, k0, n_intervals, keep):
         pos, x, p = carry
         trans, qd, qd_cc, pos_end = _interval_maps(model, pos, k0, n_intervals, steps, dt)
-        idx = jnp.array(keep, dtype=int)
         if ahead:  # the bias-free filter's intervals, computed before the blocks
             free = tuple(jax.lax.dynamic_slice_in_dim(a, k0, n_intervals) for a in bias_free)
         elif same_maps:  # the same on the law-free maps, the block's intervals (a long horizon)
@@ -790,6 +788,7 @@ def _run(model, z, dt, n_saves, save_every, steps):
 
         (x, p), kept = jax.lax.scan(interval, (x, p), jnp.arange(n_intervals))
         xs, ps = (jnp.broadcast_to(x, (n_intervals, n)), kept) if z is None else kept
+        idx = jnp.array(keep, dtype=int)
         return (pos_end[-1], x, p), jax.vmap(save)((None, xs[idx], jax.tree.map(lambda a: a[idx], ps)))
 
     def save(carry):
